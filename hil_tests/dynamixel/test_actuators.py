@@ -156,6 +156,29 @@ def test_a_shut_down_servo_reads_as_a_hardware_fault_until_recovered(dxl: DxlRig
     assert not sample.faults and dxl.driver.read(dxl.ids[1], "Torque Enable") == 1
 
 
+@pytest.mark.backdoor("dynamixel")
+def test_an_alert_outside_the_shutdown_mask_is_a_warning_with_valid_values(
+        dxl: DxlRig) -> None:
+    """Overload taken off Shutdown (as a hand that grasps by current sets it): the
+    firmware keeps torque on, so the joint still reads and the fault is a warning."""
+    assert dxl.sim is not None
+    _centre(dxl)
+    servo = dxl.ids[1]
+    dxl.driver.write(servo, "Shutdown", 0x14)   # factory 0x34 without Overload (EEPROM)
+    act = DynamixelActuators(dxl.driver, _joints(dxl.ids))
+    act.enable()
+    dxl.sim.servos[servo].inject_hardware_error(0x20)
+    for _ in range(2):   # the second read uses the remembered verdict
+        sample = act.read(time.monotonic() + 0.1)
+        assert [(f.joint, f.kind) for f in sample.faults] == [(act.joints[1].name, "status")]
+        assert "torque stays on" in sample.faults[0].message
+        assert np.isfinite(sample.position).all()
+    assert dxl.driver.read(servo, "Torque Enable") == 1
+    act.recover(act.joints[1].name)   # only a reboot clears the latched bit
+    dxl.driver.write(servo, "Torque Enable", 0)
+    dxl.driver.write(servo, "Shutdown", 0x34)
+
+
 def test_safe_stop_torque_off_and_hold(dxl: DxlRig) -> None:
     _centre(dxl)
     act = DynamixelActuators(dxl.driver, _joints(dxl.ids), safe_state="torque_off")

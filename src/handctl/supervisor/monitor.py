@@ -19,11 +19,15 @@ lateness ≥ late_warn/hold/safe         warn / hold / safe
 skipped ≥ skipped_warn/hold            warn / hold
 =====================================  ============================================
 
-Ages: for a joint with feedback, ``obs.t_s − stamp_s``; a joint without
-feedback (a hobby servo) has no stamp of its own, so its age is the time
-since the last read that did not report a transport or timeout fault for it
-(counted from the first observation). Pure: the only memory is that last
-good read per joint without feedback.
+Ages: for a joint with feedback, ``obs.t_s − stamp_s`` of its newest
+measurement: a read that failed (NaN stamp: a timeout, a corrupt reply) leaves
+the joint's data as old as the last one that arrived, so one lost reply is a
+warning and only a run of them escalates. A joint never measured counts from
+the first observation (a hand that never answers reaches ``stale_stop_s``
+like one that stopped answering). A joint without feedback (a hobby servo) has
+no stamp of its own, so its age is the time since the last read that did not
+report a transport or timeout fault for it. The only memory: the newest stamp
+per joint and that last good read per joint without feedback.
 """
 
 from __future__ import annotations
@@ -63,12 +67,20 @@ class Monitor:
         self._index = {name: i for i, name in enumerate(self.names)}
         self.feedback = np.array([j.feedback for j in joints], dtype=bool)
         self._alive = np.full(len(self.names), np.nan)
+        #: newest finite stamp per joint (NaN: never measured), s
+        self._newest = np.full(len(self.names), np.nan)
+        #: time of the first observation (ages of never-measured joints count from it), s
+        self._first_t: float | None = None
 
     def ages_s(self, obs: Observation) -> FloatArray:
         """Age of each joint's data at ``obs.t_s`` (inf where never measured)."""
         t = obs.t_s
-        age = np.where(np.isnan(obs.state.sample.stamp_s), np.inf,
-                       t - obs.state.sample.stamp_s)
+        if self._first_t is None:
+            self._first_t = t
+        stamp = np.asarray(obs.state.sample.stamp_s, dtype=float)
+        self._newest = np.where(np.isnan(stamp), self._newest,
+                                np.fmax(stamp, self._newest))
+        age = np.where(np.isnan(self._newest), t - self._first_t, t - self._newest)
         if not self.feedback.all():
             reached = ~self.feedback
             for fault in obs.state.faults:
@@ -129,7 +141,8 @@ class Monitor:
         for i, name in enumerate(self.names):
             a = float(age[i])
             if a >= p.stale_warn_s:
-                when = "never read" if not np.isfinite(a) else f"data {a:.3f} s old"
+                when = (f"never read in {a:.3f} s" if np.isnan(self._newest[i])
+                        else f"data {a:.3f} s old")
                 out.append(f"{name}: {when}")
             elif stale[i]:
                 out.append(f"{name}: not fresh")

@@ -67,3 +67,33 @@ def test_no_feedback_joint_ages_from_the_last_good_read(feed_class):
     assert mon.assess(feed.observation()).level == "ok"
     ages = mon.ages_s(feed.observation())
     assert np.all(ages == 0.0)
+
+
+def test_a_failed_read_ages_from_the_last_measurement(rig):
+    """A read that timed out carries NaN stamps; the data is then as old as the last
+    measurement, so one lost reply is a warning (it once read as 'never read': stop)."""
+    mon, feed = rig
+    assert mon.assess(feed.observation()).level == "ok"
+    feed.t_s += 0.005
+    feed.stamp[:] = np.nan
+    feed.frozen = set(feed.names)
+    feed.faults = [Fault("tendon", "timeout", "no reply")]
+    a = mon.assess(feed.observation())
+    assert a.level == "warn"
+    assert a.values["max_age_s"] == pytest.approx(0.005)
+    levels = []
+    for _ in range(450):     # the data keeps ageing while nothing answers
+        feed.t_s += 0.005
+        levels.append(mon.assess(feed.observation()).level)
+    assert levels[-1] == "stop" and "hold" in levels and "safe" in levels
+
+
+def test_never_measured_joints_age_from_the_first_observation(rig):
+    mon, feed = rig
+    feed.stamp[:] = np.nan
+    feed.frozen = set(feed.names)
+    first = mon.assess(feed.observation())
+    assert first.level == "warn"     # not fresh, but not yet old
+    feed.t_s += 3.0
+    later = mon.assess(feed.observation())
+    assert later.level == "stop" and any("never read in 3.000 s" in r for r in later.reasons)

@@ -9,7 +9,12 @@ direction); this adapter turns the contract's calls into bus traffic:
   silent servo reads NaN with a :class:`~handctl.actuator.Fault`; the servos
   after it in the chain (which stop answering with it) are read again without
   it, so the others still read. A servo with its alert bit set reads NaN and a
-  ``hardware`` fault (recoverable: :meth:`recover`).
+  ``hardware`` fault (recoverable: :meth:`recover`) -- unless every bit of its
+  Hardware Error Status is outside the servo's Shutdown mask (read at
+  :meth:`enable`): then the firmware kept torque on (e-manual, Shutdown (63)),
+  the values are valid and the fault is a ``status`` warning. A hand that
+  grasps by current clears Overload from Shutdown, because a held current-limited
+  grasp is a stall at the limit and the firmware flags it (reference/dynamixel.md §4).
 * :meth:`command` checks every setpoint with
   :func:`~handctl.actuator.check_setpoints` and the joint's mode before
   anything is sent. Position modes (3, 4, 5) take ``position``; with
@@ -95,6 +100,10 @@ class DynamixelActuators:
         self._goals: np.ndarray | None = None  # last Goal Position per position-mode joint, rad
         self._last: Sample | None = None
         self._alert = alert_mask(bus.protocol)
+        #: Shutdown (63) per servo, read at enable() (absent: unknown, every alert shuts down)
+        self._shutdown: dict[int, int] = {}
+        #: per servo with its alert set: (torque still on, text), until a reply without it
+        self._alerts: dict[int, tuple[bool, str]] = {}
 
     # ------------------------------------------------------------ configuration
     def verify(self) -> list[str]:
@@ -140,7 +149,10 @@ class DynamixelActuators:
                 bus.write(sid, "Goal Velocity", 0)
             else:
                 bus.write(sid, "Goal Current", 0)
+            if "Shutdown" in table:
+                self._shutdown[sid] = bus.read(sid, "Shutdown")
             bus.write(sid, "Torque Enable", 1)
+        self._alerts.clear()
         if self._position_rows:
             self._goals = np.array(goals)
 
@@ -264,6 +276,7 @@ class DynamixelActuators:
         if j is None:
             raise LimitError(f"unknown joint {joint!r}", device=self.name, unit=joint)
         report = recover(self.bus, j.servo_id)
+        self._alerts.pop(j.servo_id, None)
         if self._goals is not None and j.mode in POSITION_MODES:
             table = self.bus.table(j.servo_id)
             present = table.from_raw("Present Position",
@@ -314,10 +327,16 @@ class DynamixelActuators:
         rows = [self._index[i] for i in reader.ids]
         ok = reader.ok.copy()
         alerts = (reader.errors & self._alert) != 0
-        for servo_id, alert, answered in zip(reader.ids, alerts, reader.ok, strict=True):
+        for k, (servo_id, alert, answered) in enumerate(zip(reader.ids, alerts, reader.ok,
+                                                            strict=True)):
             if answered and alert:
-                faults.append(self._fault(servo_id, "hardware", self._alert_text(servo_id)))
-            elif not answered and reader.errors[reader.ids.index(servo_id)]:
+                torque_on, text = self._alert_state(servo_id)
+                faults.append(self._fault(servo_id, "status" if torque_on else "hardware", text))
+                if torque_on:
+                    alerts[k] = False  # the firmware kept torque on: the values are valid
+            elif answered:
+                self._alerts.pop(servo_id, None)
+            elif reader.errors[k]:
                 faults.append(self._fault(servo_id, "status", "answered with an error number"))
         ok &= ~alerts
         sign, zero = self._sign[rows], self._zero[rows]
@@ -328,10 +347,23 @@ class DynamixelActuators:
         effort[rows] = np.where(ok, sign * values[_CURRENT], effort[rows])
         stamp[rows] = np.where(ok, reader.stamp_s, stamp[rows])
 
-    def _alert_text(self, servo_id: int) -> str:
+    def _alert_state(self, servo_id: int) -> tuple[bool, str]:
+        """(torque still on, text) for a servo whose reply carried the alert bit. The
+        Hardware Error Status is read once per alert (it latches until a reboot), not
+        every cycle."""
+        known = self._alerts.get(servo_id)
+        if known is not None:
+            return known
         bits = self.bus.hardware_error(servo_id)
         causes = ", ".join(describe_bits(bits, HARDWARE_ERROR_NAMES)) if bits else "unknown"
-        return f"hardware alert ({causes}): torque off until recover()"
+        mask = self._shutdown.get(servo_id)
+        if bits and mask is not None and not bits & mask:
+            state = (True, f"hardware alert ({causes}), not in Shutdown 0x{mask:02X}: "
+                           "torque stays on")
+        else:
+            state = (False, f"hardware alert ({causes}): torque off until recover()")
+        self._alerts[servo_id] = state
+        return state
 
     def _fault(self, servo_id: int | None, kind: FaultKind, cause: object) -> Fault:
         j = self.config[self._index[servo_id]] if servo_id in self._index else None
