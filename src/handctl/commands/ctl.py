@@ -9,6 +9,12 @@ Examples::
     handctl ctl emergency_stop
     handctl ctl subscribe '{"topics": ["state"], "rate_hz": 5}' --count 10
     handctl ctl list_methods
+    handctl ctl --zenoh configs/zenoh/planner.json5 hands/ruth grasp   # over zenoh
+
+With ``--zenoh CONFIG`` the first word is the hand's key ``hands/<name>`` and the
+request goes over zenoh to that daemon's bridge (docs/fleet.md) instead of the Unix
+socket: the same methods, the same validation, the same refusals and exit statuses.
+``subscribe`` is a socket method; on zenoh subscribe to ``hands/<name>/state``.
 
 Prints the result as JSON (``subscribe``: the initial values, then one
 ``notify`` per line until ``--count`` or Ctrl-C). A refused request is one
@@ -34,6 +40,7 @@ from handctl.cli_support import (
     EXIT_USAGE,
     ArgumentParser,
     fail,
+    input_file,
     positive_float,
     positive_int,
     run,
@@ -82,12 +89,26 @@ def build_parser(prog: str) -> ArgumentParser:
     p.add_argument("--count", type=positive_int, default=None,
                    help="subscribe: stop after this many notifications")
     p.add_argument("--compact", action="store_true", help="one-line JSON output")
+    p.add_argument("--zenoh", type=input_file, default=None, metavar="CONFIG",
+                   help="send over zenoh with this config: then the words are "
+                        "hands/<name> METHOD [PARAMS] (docs/fleet.md)")
     return p
 
 
 def main(argv: list[str], prog: str = "handctl ctl") -> int:
     parser = build_parser(prog)
     args = parser.parse_args(argv)
+    hand = None
+    if args.zenoh is not None:  # words: hands/<name> METHOD [PARAMS]
+        from handctl.fleet.keys import parse_target
+
+        if not args.params:
+            parser.error("with --zenoh: expected hands/<name> METHOD [PARAMS]")
+        try:
+            hand = parse_target(args.method)
+        except ValueError as exc:
+            parser.error(f"hand: {exc}")
+        args.method, args.params = args.params[0], args.params[1:]
     try:
         params = parse_params(args.params)
     except argparse.ArgumentTypeError as exc:
@@ -97,8 +118,24 @@ def main(argv: list[str], prog: str = "handctl ctl") -> int:
         print(json.dumps(obj, separators=(",", ":")) if args.compact
               else json.dumps(obj, indent=2), flush=True)
 
+    def over_zenoh() -> int:
+        from handctl.daemon.client import ApiError
+        from handctl.fleet.client import FleetClient
+
+        assert hand is not None
+        with FleetClient(args.zenoh, timeout_s=args.timeout) as fleet:
+            try:
+                dump(fleet.call(hand, args.method, params))
+            except ApiError as exc:
+                status = EXIT_USAGE if exc.code in _USAGE_CODES else EXIT_FAILURE
+                return fail(prog, f"{exc.error_message} (code {exc.code})", status)
+        return EXIT_OK
+
     def body() -> int:
         from handctl.daemon.client import ApiError, DaemonClient
+
+        if hand is not None:
+            return over_zenoh()
 
         with DaemonClient(args.socket, timeout_s=args.timeout) as client:
             try:

@@ -51,6 +51,15 @@ def _endpoints(text: str) -> dict[str, str]:
     return value
 
 
+def _hand_key(text: str) -> str:
+    from handctl.fleet.keys import check_name
+
+    try:
+        return check_name(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def build_parser(prog: str) -> ArgumentParser:
     from handctl.daemon.client import default_socket
 
@@ -93,6 +102,14 @@ def build_parser(prog: str) -> ArgumentParser:
     p.add_argument("--supervisor", default=None, metavar="MODULE:CALLABLE",
                    help="supervisor factory taking the Hand (default: the hand's "
                         "registered supervisor)")
+    z = p.add_argument_group("zenoh fleet bridge (docs/fleet.md)")
+    z.add_argument("--zenoh", type=input_file, default=None, metavar="CONFIG",
+                   help="also serve the API and publish state on zenoh with this config "
+                        "(configs/zenoh/hand.json5)")
+    z.add_argument("--zenoh-name", type=_hand_key, default=None, metavar="NAME",
+                   help="the hand's key hands/NAME (default: the profile's hand name)")
+    z.add_argument("--zenoh-state-hz", type=positive_float, default=None, metavar="HZ",
+                   help="state samples per second on zenoh (default min(50, loop rate))")
     p.add_argument("--log-format", choices=("json", "text"), default=None,
                    help="log lines on stderr (default: json unless stderr is a terminal)")
     p.add_argument("--log-level", choices=("debug", "info", "warning", "error"),
@@ -126,6 +143,13 @@ def main(argv: list[str], prog: str = "handctl daemon", *, module: Any = None) -
 
         if args.flush > 1.0:
             raise UsageError("--flush: must be at most 1 s (a crash may lose up to that)")
+        if (args.zenoh_name or args.zenoh_state_hz) and not args.zenoh:
+            raise UsageError("--zenoh-name / --zenoh-state-hz need --zenoh CONFIG")
+        zenoh = None
+        if args.zenoh:
+            from handctl.fleet.bridge import ZenohSpec
+
+            zenoh = ZenohSpec.load(args.zenoh, args.zenoh_name, args.zenoh_state_hz)
         logs.setup(args.log_format, args.log_level)
         # The loop thread needs the GIL within a fraction of its period: with the
         # default 5 ms switch interval one busy thread (API, telemetry) could
@@ -140,7 +164,8 @@ def main(argv: list[str], prog: str = "handctl daemon", *, module: Any = None) -
                               activate=args.activate, rate_hz=args.rate,
                               device_watchdog_s=args.device_watchdog,
                               stale_fault_s=args.stale_fault, supervisor=args.supervisor,
-                              client_buffer_bytes=args.client_buffer_kb * 1024)
+                              client_buffer_bytes=args.client_buffer_kb * 1024,
+                              zenoh=zenoh)
         daemon = Daemon(config, module=module)
 
         def on_signal(signum: int, frame: object) -> None:
