@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -95,6 +96,21 @@ class FleetClient:
             if reply.ok is not None:
                 out.add(keys.hand_of(str(reply.ok.key_expr)))
         return out
+
+    def wait_for(self, hands: set[str] | list[str], timeout_s: float = 10.0) -> set[str]:
+        """Wait until every hand in ``hands`` is alive on the network (the session
+        connects in the background); returns the ones alive. ConnectionFailed naming the
+        missing ones after ``timeout_s``."""
+        want = set(hands)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            up = self.alive(timeout_s=0.5)
+            if want <= up:
+                return up
+            if time.monotonic() > deadline:
+                raise ConnectionFailed(f"not on the network after {timeout_s:g} s: "
+                                       f"{', '.join(sorted(want - up))}")
+            time.sleep(0.05)
 
     # -- streams ----------------------------------------------------------------------------
     def on_state(self, callback: StateCallback, hand: str = "*") -> None:
