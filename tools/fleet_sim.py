@@ -39,7 +39,6 @@ from typing import Any
 
 import numpy as np
 
-from handctl.daemon.client import ApiError, ConnectionFailed
 from handctl.fleet.client import FleetClient
 from handctl.fleet.launch import (
     DaemonProcess,
@@ -49,6 +48,7 @@ from handctl.fleet.launch import (
     loaded_profile,
     planner_config,
 )
+from handctl.fleet.sequence import sequence, timed
 from handctl.simlaunch import SimulatorProcess
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -124,6 +124,10 @@ class Planner:
         with self.lock:
             self.alive.append((hand, up, time.monotonic()))
 
+    def latest(self, hand: str) -> dict[str, Any] | None:
+        with self.lock:
+            return self.last_state.get(hand)
+
     def window(self, hand: str, t0: float, t1: float) -> dict[str, Any]:
         with self.lock:
             idx = [i for i, t in enumerate(self.arrivals.get(hand, [])) if t0 <= t < t1]
@@ -132,135 +136,6 @@ class Planner:
             tr = [self.transport[hand][i] for i in idx]
         return {"states_per_s": len(idx) / (t1 - t0), "latency": ms(lat),
                 "sample_to_publish": ms(pub), "publish_to_planner": ms(tr)}
-
-
-def timed(fn: Any, *args: Any) -> tuple[float, Any, str | None]:
-    t = time.monotonic()
-    try:
-        result = fn(*args)
-    except (ApiError, ConnectionFailed) as exc:
-        return time.monotonic() - t, None, str(exc)
-    return time.monotonic() - t, result, None
-
-
-def supervisor_state(fleet: FleetClient, hand: str) -> str:
-    out = fleet.call(hand, "status", {"sections": ["supervisor", "lifecycle"]})
-    if out["lifecycle"]["state"] != "active":
-        return f"daemon {out['lifecycle']['state']}: {out['lifecycle']['reason']}"
-    return str(out["supervisor"]["detail"].get("state"))
-
-
-def wait_state(fleet: FleetClient, hand: str, want: set[str], timeout_s: float,
-               visited: list[str]) -> str:
-    """Poll the supervisor's state until one in ``want`` (a ``fault_hold`` on the way is
-    the supervisor's own staged degradation: it resumes when feedback is fresh again),
-    the daemon leaves ``active``, or ``timeout_s``; states seen go to ``visited``."""
-    deadline = time.monotonic() + timeout_s
-    state = ""
-    while time.monotonic() < deadline:
-        state = supervisor_state(fleet, hand)
-        if not visited or visited[-1] != state:
-            visited.append(state)
-        if state in want or state.startswith("daemon"):
-            return state
-        time.sleep(0.1)
-    return f"timeout in {state}"
-
-
-#: small object moves (dx mm, dy mm, dphi deg) tried in turn: the first the hand's map
-#: accepts is the manipulation (a refused one is -32602 and moves nothing)
-MOVES = [(0.0, 1.5, 0.0), (1.5, 0.0, 0.0), (0.0, 0.0, 3.0), (0.0, -1.5, 0.0),
-         (-1.5, 0.0, 0.0)]
-
-
-def manipulation(fleet: FleetClient, hand: str, planner: Planner) -> list[dict[str, Any]]:
-    """Candidate manipulation steps if the hand serves one (RUTH: a small object move from
-    where the palm holds it), else none (reported so)."""
-    methods = fleet.call(hand, "list_methods")
-    if "move_to" not in methods or "x" not in methods["move_to"]["params"].get("pose", ""):
-        return []
-    est = planner.last_state[hand]["state"]["estimates"]
-    if est.get("palm_x_mm") is None:
-        return []
-    x, y, phi = est["palm_x_mm"], est["palm_y_mm"], float(np.degrees(est["palm_phi_rad"]))
-    return [{"pose": [x + dx, y + dy, phi + dp]} for dx, dy, dp in MOVES]
-
-
-def attempt(fleet: FleetClient, hand: str, planner: Planner,
-            steps: list[dict[str, Any]]) -> bool:
-    """grasp -> manipulate -> release once; each step's round trip and outcome."""
-
-    def step(method: str, params: dict[str, Any], want: set[str]) -> bool:
-        t0 = time.monotonic()
-        rtt, _, err = timed(fleet.call, hand, method, params)
-        visited: list[str] = []
-        done = err or wait_state(fleet, hand, want, 20.0, visited)
-        steps.append({"method": method, "params": params, "rtt_ms": rtt * 1e3,
-                      "reached": done, "visited": visited, "s": time.monotonic() - t0})
-        return done in want
-
-    visited: list[str] = []
-    ready = wait_state(fleet, hand, {"idle"}, 5.0, visited)  # a fault_hold may resume
-    if ready != "idle":
-        steps.append({"method": "(wait for idle)", "reached": ready, "visited": visited})
-        return False
-    if not step("grasp", {}, {"holding"}):
-        return False
-    candidates = manipulation(fleet, hand, planner)
-    if not candidates:
-        steps.append({"method": "manipulate", "reached": "not served by this hand"})
-    refused, err = 0, None
-    for refused, params in enumerate(candidates):
-        rtt, _, err = timed(fleet.call, hand, "move_to", params)
-        if err is None:
-            t0 = time.monotonic()
-            visited = []
-            done = wait_state(fleet, hand, {"holding"}, 20.0, visited)
-            steps.append({"method": "move_to", "params": params, "rtt_ms": rtt * 1e3,
-                          "refused_before": refused, "reached": done, "visited": visited,
-                          "s": time.monotonic() - t0})
-            if done != "holding":
-                return False
-            break
-    else:
-        if candidates:
-            steps.append({"method": "move_to", "reached": f"all {len(candidates)} candidate poses "
-                          "refused by the map", "last_error": err})
-            return False
-    return step("release", {}, {"idle"})
-
-
-def reset(fleet: FleetClient, hand: str) -> str:
-    """What a planner does with a hand that did not finish: a daemon in fault is
-    recovered and activated; an active one whose supervisor stopped in a safe state is
-    deactivated and activated (a fresh supervisor, idle). Returns what was done."""
-    try:
-        state = fleet.call(hand, "status", {"sections": ["lifecycle"]})["lifecycle"]["state"]
-        if state == "fault":
-            fleet.call(hand, "recover")
-            fleet.call(hand, "activate")
-            return "recover + activate"
-        if state == "active":
-            fleet.call(hand, "deactivate")
-        fleet.call(hand, "activate")
-        return f"{state}: deactivate + activate"
-    except (ApiError, ConnectionFailed) as exc:
-        return f"reset failed: {exc}"
-
-
-def sequence(fleet: FleetClient, hand: str, planner: Planner,
-             tries: int) -> dict[str, Any]:
-    """The sequence, reset and begun again up to ``tries`` times."""
-    steps: list[dict[str, Any]] = []
-    resets: list[str] = []
-    for n in range(1, tries + 1):
-        steps.append({"attempt": n})
-        if attempt(fleet, hand, planner, steps):
-            return {"completed": True, "attempts": n, "resets": resets, "steps": steps}
-        if n < tries:
-            resets.append(reset(fleet, hand))
-            time.sleep(0.5)
-    return {"completed": False, "attempts": tries, "resets": resets, "steps": steps}
 
 
 def run(n: int, profiles: list[str], args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
@@ -306,8 +181,9 @@ def run(n: int, profiles: list[str], args: argparse.Namespace, tmp: Path) -> dic
             time.sleep(1.0)
             out["window"] = measure(fleet, planner, daemons, sims, names, args)
             with ThreadPoolExecutor(len(names)) as pool:
-                seqs = dict(zip(names, pool.map(lambda h: sequence(fleet, h, planner, args.tries),
-                                                names), strict=True))
+                runs = pool.map(lambda h: sequence(fleet, h, planner.latest, args.tries),
+                                names)
+                seqs = dict(zip(names, runs, strict=True))
             out["sequence"] = seqs
             out["sequence_completed"] = sum(s["completed"] for s in seqs.values())
             out["kill"] = kill_one(fleet, planner, daemons, names)
@@ -363,7 +239,7 @@ def measure(fleet: FleetClient, planner: Planner, daemons: dict[str, DaemonProce
                        "cpu_simulator": (cpu_s(sim_pid(sims[h])) - cpu0[h][1]) / wall}
     lat_all = [x for h in names for x in planner.latency.get(h, [])]
     return {"s": wall, "load_avg_before": load0, "load_avg_after": os.getloadavg(),
-            "machine_cpu_busy_cores": (busy1 - busy0) / ((total1 - total0) / os.cpu_count()
+            "machine_cpu_busy_cores": (busy1 - busy0) / ((total1 - total0) / (os.cpu_count() or 1)
                                                           if total1 > total0 else 1),
             "cpu_planner": (time.process_time() - me0) / wall,
             "cpu_daemons": sum(p["cpu_daemon"] for p in per_hand.values()),

@@ -177,3 +177,26 @@ def loaded_profile(src: str | Path, dst: Path, host_latency_ms: float) -> Path:
 
     edit_toml(dst, change)
     return dst
+
+
+def activate(call: Any, tries: int = 3) -> int:
+    """``activate`` a hand through ``call(method)`` (a socket or zenoh client's call),
+    trying again after ``recover`` when a loaded machine's simulator answered an
+    activation transaction too late (the daemon refuses and restores the safe state).
+    Returns the attempts used; the last error if none succeeded."""
+    from handctl.daemon.client import ApiError
+
+    for attempt in range(1, tries + 1):
+        try:
+            state = call("status", {"sections": ["lifecycle"]})["lifecycle"]["state"]
+            if state == "active":
+                return attempt
+            if state == "fault":
+                call("recover", {})
+            call("activate", {})
+            return attempt
+        except ApiError:
+            if attempt == tries:
+                raise
+            time.sleep(0.2)
+    return tries
