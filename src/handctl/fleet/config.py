@@ -28,7 +28,10 @@ def check(config: Any, where: str) -> None:
         raise ConfigError(where, "scouting.multicast.enabled",
                           "must be false: handctl names its peers explicitly (connect / "
                           "listen endpoints), it never announces a hand by multicast")
-    if _get(config, "listen/endpoints") is None:
+    import zenoh
+
+    # left out, the value is zenoh's per-mode default (a peer on tcp/[::]:0)
+    if _get(config, "listen/endpoints") in (None, _get(zenoh.Config(), "listen/endpoints")):
         raise ConfigError(where, "listen.endpoints",
                           "must be given (zenoh's default listens on every interface); "
                           'e.g. ["tcp/127.0.0.1:7447"], or [] to only connect')
