@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from handctl.daemon.client import ApiError
 from handctl.fleet.client import FleetClient
 from handctl.fleet.launch import (
     DaemonProcess,
@@ -138,6 +139,15 @@ class Planner:
                 "sample_to_publish": ms(pub), "publish_to_planner": ms(tr)}
 
 
+def activate_hand(fleet: FleetClient, hand: str) -> str:
+    """Activate over zenoh (tries again after a late simulator answer); the outcome."""
+    try:
+        n = activate(lambda m, p=None: fleet.call(hand, m, p), tries=5)
+    except ApiError as exc:
+        return f"failed: {exc}"
+    return f"active after {n} attempt(s)"
+
+
 def run(n: int, profiles: list[str], args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
     names = [f"{profiles[i % len(profiles)]}{i + 1}" for i in range(n)]
     kinds = {name: profiles[i % len(profiles)] for i, name in enumerate(names)}
@@ -176,8 +186,7 @@ def run(n: int, profiles: list[str], args: argparse.Namespace, tmp: Path) -> dic
             fleet.on_state(planner.on_state)
             fleet.on_events(planner.on_event)
             fleet.wait_for(set(names), timeout_s=30.0)
-            out["activate_attempts"] = {h: activate(lambda m, p=None, h=h: fleet.call(h, m, p))
-                                        for h in names}
+            out["activate"] = {h: activate_hand(fleet, h) for h in names}
             time.sleep(1.0)
             out["window"] = measure(fleet, planner, daemons, sims, names, args)
             with ThreadPoolExecutor(len(names)) as pool:
@@ -303,7 +312,10 @@ def main() -> int:
     for n in counts:
         with tempfile.TemporaryDirectory(prefix="handctl-fleet-") as tmp:
             print(f"fleet_sim: N={n} ...", file=sys.stderr, flush=True)
-            result["runs"].append(run(n, profiles, args, Path(tmp)))
+            try:
+                result["runs"].append(run(n, profiles, args, Path(tmp)))
+            except Exception as exc:  # a run that could not finish is reported, not lost
+                result["runs"].append({"hands": n, "error": f"{type(exc).__name__}: {exc}"})
     text = json.dumps(result, indent=2)
     if args.out:
         from handctl.fileio import atomic_write_text

@@ -79,15 +79,17 @@ class DaemonProcess:
 
     @classmethod
     def for_hand(cls, profile: str | Path, endpoints: dict[str, Any], sock: Path, *,
-                 zenoh: Path, name: str, state_hz: float | None = None,
+                 zenoh: Path | None, name: str, state_hz: float | None = None,
                  rate_hz: float | None = None, activate: bool = True,
                  extra: Sequence[str] = ()) -> DaemonProcess:
         args = ["--profile", str(profile), "--endpoints", json.dumps(endpoints),
-                "--socket", str(sock), "--no-record", "--zenoh", str(zenoh),
-                "--zenoh-name", name, "--log-format", "json", "--log-level", "warning"]
+                "--socket", str(sock), "--no-record", "--log-format", "json",
+                "--log-level", "warning"]
+        if zenoh is not None:  # None: the same daemon without the bridge (comparisons)
+            args += ["--zenoh", str(zenoh), "--zenoh-name", name]
         if activate:
             args.append("--activate")
-        if state_hz is not None:
+        if state_hz is not None and zenoh is not None:
             args += ["--zenoh-state-hz", f"{state_hz:g}"]
         if rate_hz is not None:
             args += ["--rate", f"{rate_hz:g}"]
