@@ -43,6 +43,7 @@ from handctl.daemon.client import ApiError
 from handctl.fleet.client import FleetClient
 from handctl.fleet.launch import (
     DaemonProcess,
+    LaunchError,
     activate,
     free_port,
     hand_config,
@@ -139,6 +140,15 @@ class Planner:
                 "sample_to_publish": ms(pub), "publish_to_planner": ms(tr)}
 
 
+def baseline_busy(s: float) -> float:
+    """Cores the machine kept busy over ``s`` seconds before this run started anything
+    (everyone else's work on a shared machine)."""
+    b0, t0 = machine_busy()
+    time.sleep(s)
+    b1, t1 = machine_busy()
+    return (b1 - b0) / ((t1 - t0) / (os.cpu_count() or 1))
+
+
 def activate_hand(fleet: FleetClient, hand: str) -> str:
     """Activate over zenoh (tries again after a late simulator answer); the outcome."""
     try:
@@ -154,7 +164,10 @@ def run(n: int, profiles: list[str], args: argparse.Namespace, tmp: Path) -> dic
     sims: dict[str, SimulatorProcess] = {}
     daemons: dict[str, DaemonProcess] = {}
     ports = {name: free_port() for name in names}
-    out: dict[str, Any] = {"hands": n, "names": names, "profiles": kinds}
+    out: dict[str, Any] = {"hands": n, "names": names, "profiles": kinds,
+                           "baseline_busy_cores": baseline_busy(2.0)}
+    restarts: dict[str, int] = {}
+    out["daemon_start_retries"] = restarts
     t_start = time.monotonic()
     try:
         def start_sim(name: str) -> None:
@@ -168,12 +181,20 @@ def run(n: int, profiles: list[str], args: argparse.Namespace, tmp: Path) -> dic
             eps = {k: v for k, v in sims[name].endpoints.items() if k != "backdoor"}
             prof = loaded_profile(ROOT / "configs" / f"{kinds[name]}.toml",
                                   tmp / f"{name}.toml", args.host_latency_ms)
-            d = DaemonProcess.for_hand(prof, eps, tmp / f"{name}.sock",
-                                       zenoh=hand_config(tmp / f"{name}.json5", ports[name]),
-                                       name=name, state_hz=args.state_hz,
-                                       rate_hz=args.rate, activate=False)
-            daemons[name] = d
-            d.start()
+            for left in range(2, -1, -1):  # configure may time out on a starved simulator
+                d = DaemonProcess.for_hand(prof, eps, tmp / f"{name}.sock",
+                                           zenoh=hand_config(tmp / f"{name}.json5",
+                                                             ports[name]),
+                                           name=name, state_hz=args.state_hz,
+                                           rate_hz=args.rate, activate=False)
+                daemons[name] = d
+                try:
+                    d.start()
+                    return
+                except LaunchError:
+                    if not left:
+                        raise
+                    restarts[name] = restarts.get(name, 0) + 1
 
         with ThreadPoolExecutor(4) as pool:
             list(pool.map(start_sim, names))

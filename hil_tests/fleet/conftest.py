@@ -17,9 +17,11 @@ from typing import Any
 import pytest
 
 from handctl.backdoor import SimulatorBackdoor
+from handctl.daemon.client import DaemonClient
 from handctl.fleet.client import FleetClient
 from handctl.fleet.launch import (
     DaemonProcess,
+    activate,
     free_port,
     hand_config,
     loaded_profile,
@@ -60,11 +62,14 @@ def start_hand(tmp: Path, profile: str, name: str, **daemon: Any) -> Iterator[Fl
         endpoints = {k: v for k, v in sim.endpoints.items() if k != "backdoor"}
         sock = tmp / f"{name}.sock"
         daemon.setdefault("rate_hz", LOOP_HZ)
+        daemon.setdefault("activate", False)  # activated below, again if the machine is slow
         daemon_profile = loaded_profile(profile_path, tmp / f"{name}.toml", HOST_LATENCY_MS)
         proc = DaemonProcess.for_hand(daemon_profile, endpoints, sock,
                                       zenoh=hand_config(tmp / f"{name}.json5", port),
                                       name=name, **daemon)
         with proc:
+            with DaemonClient(sock, timeout_s=30.0) as local:
+                activate(local.call)
             yield FleetHand(name, profile, sim, proc, port, sock)
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 
+from handctl.daemon.client import ConnectionFailed
 from handctl.fleet.launch import LEASE_MS
 
 pytestmark = pytest.mark.backdoor("dynamixel")
@@ -81,6 +82,10 @@ def test_a_frozen_then_killed_daemon_loses_its_token_and_the_other_hand_carries_
     t_kill = time.monotonic()
     heidari.daemon.signal(signal.SIGKILL)
     killed_s = watch.wait("heidari1", False, t_kill, KILLED_WITHIN_S)
+    t_call = time.monotonic()
+    with pytest.raises(ConnectionFailed, match="nothing on the network serves it"):
+        fleet.call("heidari1", "status")  # a planner calling it is told at once
+    assert time.monotonic() - t_call < 2.0
     time.sleep(0.5)
     assert "ruth1" in fleet.alive()
     assert watch.rate("ruth1", t_kill, t_kill + killed_s + 0.5) > 0.5 * 50

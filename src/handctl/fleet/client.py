@@ -62,6 +62,7 @@ class FleetClient:
         z = self._zenoh
         timeout = self.timeout_s if timeout_s is None else timeout_s
         urgent = method == "emergency_stop"
+        t0 = time.monotonic()
         replies = self.session.get(
             keys.rpc(hand, method), payload=json.dumps(params or {}).encode(),
             encoding=messages.ENCODING, timeout=timeout,
@@ -82,9 +83,12 @@ class FleetClient:
             # an error from zenoh itself (e.g. the query timed out), not from a daemon
             raise ConnectionFailed(f"{keys.rpc(hand, method)}: "
                                    f"{err.payload.to_string()}")
-        raise ConnectionFailed(f"no reply from {keys.prefix(hand)} within {timeout:g} s "
-                               "(is its daemon running with --zenoh, and is it reachable "
-                               "through this config's connect endpoints?)")
+        waited = time.monotonic() - t0
+        why = (f"no reply within {timeout:g} s" if waited >= 0.9 * timeout
+               else "nothing on the network serves it")
+        raise ConnectionFailed(f"{keys.rpc(hand, method)}: {why} (is its daemon running "
+                               "with --zenoh, and reachable through this config's connect "
+                               "endpoints?)")
 
     def hand(self, name: str) -> HandHandle:
         return HandHandle(self, keys.check_name(name))
