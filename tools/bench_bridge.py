@@ -1,6 +1,6 @@
 """What the zenoh bridge costs the daemon: one hand, its daemon run in alternating
 windows without and with ``--zenoh`` (a planner subscribed to its state, events and
-liveliness in the second), the simulator kept running. JSON on stdout.
+liveliness in the second), a fresh simulator for each. JSON on stdout.
 
     python tools/bench_bridge.py --profile ruth --windows 4 --window 6
 
@@ -44,8 +44,16 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICK
 
 
-def window(sim: SimulatorProcess, args: argparse.Namespace, tmp: Path, bridge: bool,
-           k: int) -> dict[str, Any]:
+def window(args: argparse.Namespace, tmp: Path, bridge: bool, k: int) -> dict[str, Any]:
+    """One window with a fresh simulator (a second daemon's activation on a simulator
+    the first one left is not what is measured here)."""
+    with SimulatorProcess(["hand", "--profile",
+                           str(ROOT / "configs" / f"{args.profile}.toml")]) as sim:
+        return _window(sim, args, tmp, bridge, k)
+
+
+def _window(sim: SimulatorProcess, args: argparse.Namespace, tmp: Path, bridge: bool,
+            k: int) -> dict[str, Any]:
     eps = {key: v for key, v in sim.endpoints.items() if key != "backdoor"}
     prof = loaded_profile(ROOT / "configs" / f"{args.profile}.toml", tmp / "p.toml",
                           args.host_latency_ms)
@@ -99,10 +107,9 @@ def main() -> int:
     p.add_argument("--window", type=float, default=6.0, help="seconds each")
     args = p.parse_args()
     out: dict[str, Any] = {"tool": "bench_bridge", "settings": vars(args), "windows": []}
-    with tempfile.TemporaryDirectory(prefix="handctl-bridge-") as tmp, SimulatorProcess(
-            ["hand", "--profile", str(ROOT / "configs" / f"{args.profile}.toml")]) as sim:
+    with tempfile.TemporaryDirectory(prefix="handctl-bridge-") as tmp:
         for k in range(args.windows):
-            out["windows"].append(window(sim, args, Path(tmp), bool(k % 2), k))
+            out["windows"].append(window(args, Path(tmp), bool(k % 2), k))
     for flag in (False, True):
         ws = [w for w in out["windows"] if w["bridge"] is flag]
         out["mean_" + ("with" if flag else "without")] = {
