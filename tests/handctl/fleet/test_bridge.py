@@ -199,3 +199,13 @@ def test_the_liveliness_token_lives_as_long_as_the_bridge(rig: Any) -> None:
     bridge.close()
     assert until(lambda: changes == [("h1", True), ("h1", False)], 2.0)
     assert client.alive() == set()
+
+
+def test_a_query_naming_a_method_for_every_hand_is_answered_by_each(rig: Any) -> None:
+    from handctl.fleet import messages
+
+    _, api, _, client = rig()
+    replies = list(client.session.get("hands/*/rpc/status", timeout=5.0))
+    assert [str(r.ok.key_expr) for r in replies if r.ok] == ["hands/h1/rpc/status"]
+    assert messages.decode(replies[0].ok.payload.to_bytes())["result"]["done"] == "status"
+    assert [c[0] for c in api.calls] == ["status"]
