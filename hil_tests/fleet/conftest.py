@@ -9,6 +9,7 @@ with), so every test is marked ``backdoor("dynamixel")`` and skipped on hardware
 from __future__ import annotations
 
 import contextlib
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,6 +79,29 @@ def ruth(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FleetHand]:
     """The RUTH hand, active, state on zenoh at 50 Hz."""
     with start_hand(tmp_path_factory.mktemp("fleet"), "ruth", "ruth1") as hand:
         yield hand
+
+
+def make_ready(hand: FleetHand) -> None:
+    """The hand active with an idle supervisor, as a planner would make it: on this
+    shared machine a starved simulator can fault a daemon between tests (a read past
+    the driver's timeout during a hold), which is the loop's margin, not the bridge."""
+    with DaemonClient(hand.socket, timeout_s=30.0) as local:
+        for _ in range(3):
+            out = local.call("status", {"sections": ["lifecycle", "supervisor"]})
+            state = out["lifecycle"]["state"]
+            sup = out["supervisor"]["detail"].get("state")
+            if state == "active" and sup == "idle":
+                return
+            if state == "active":
+                local.call("deactivate")
+            activate(local.call)
+            time.sleep(0.3)
+
+
+@pytest.fixture
+def ready() -> Any:
+    """``ready(hand)``: see :func:`make_ready`."""
+    return make_ready
 
 
 @pytest.fixture
