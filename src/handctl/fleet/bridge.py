@@ -36,9 +36,26 @@ from typing import Any
 from handctl.daemon.board import Board
 from handctl.daemon.methods import METHODS, Dispatcher
 from handctl.daemon.rpc import INTERNAL_ERROR, METHOD_NOT_FOUND, TIMEOUT, RpcError
+from handctl.errors import HandctlError
 from handctl.fleet import keys, messages
 
 log = logging.getLogger(__name__)
+
+
+class BridgeError(HandctlError):
+    """The zenoh session could not be opened (a listen port in use, a bad TLS file)."""
+
+
+def open_session(config: Any, what: str) -> Any:
+    """``zenoh.open(config)``; zenoh's error as a one-line :class:`BridgeError` (its
+    message up to the first source location, which says nothing to a user)."""
+    import zenoh
+
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as exc:
+        text = str(exc).split(" at /", 1)[0]
+        raise BridgeError(f"{what}: cannot open the zenoh session: {text}") from None
 
 
 @dataclass(frozen=True)
@@ -75,7 +92,7 @@ class Bridge:
     def start(self) -> None:
         import zenoh
 
-        self.session = zenoh.open(self.config)
+        self.session = open_session(self.config, f"zenoh bridge of {keys.prefix(self.name)}")
         s = self.session
         try:
             self._state_pub = s.declare_publisher(

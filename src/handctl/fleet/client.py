@@ -47,7 +47,9 @@ class FleetClient:
         else:
             zconfig.check(config, "zenoh config")
         self.timeout_s = timeout_s
-        self.session = zenoh.open(config)
+        from handctl.fleet.bridge import open_session
+
+        self.session = open_session(config, "zenoh client")
         self._subscribers: list[Any] = []
         self._lock = threading.Lock()
 

@@ -46,3 +46,19 @@ def test_daemon_zenoh_options_are_checked_before_the_hand_is_opened(
     loud.write_text("{listen: {endpoints: []}, scouting: {multicast: {enabled: true}}}")
     code = daemon.main(["--profile", PROFILE, "--zenoh", str(loud)])
     one_line_error(capsys, code, "scouting.multicast.enabled", "must be false")
+
+
+def test_a_listen_port_in_use_is_one_line_exit_1(capsys: pytest.CaptureFixture[str],
+                                                  tmp_path: Path) -> None:
+    import socket
+
+    from handctl.fleet.launch import hand_config
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        cfg = hand_config(tmp_path / "h.json5", busy.getsockname()[1])
+        code = ctl.main(["--zenoh", str(cfg), "hands/ruth", "status"])  # a listening client
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1
+    assert "cannot open the zenoh session" in err and "Address already in use" in err
