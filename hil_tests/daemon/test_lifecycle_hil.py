@@ -59,7 +59,10 @@ def test_activate_move_stop_estop_recover(make_daemon) -> None:
 
     out = c.call("emergency_stop", {"reason": "test"})
     assert out["state"] == "fault" and out["buses"] == {"dxl": "ok"}
-    assert not any(rig.torque().values())  # torque_off: the rig's safe state
+    # torque_off (the rig's safe state) goes out in one SYNC_WRITE, which has no reply:
+    # "ok" means sent; the simulator applies it once its thread has taken the bytes,
+    # which on a loaded machine can be some ms later
+    wait_for(lambda: not any(rig.torque().values()), timeout_s=1.0, what="torque off")
     st = c.call("status", {"sections": ["lifecycle"]})
     assert st["lifecycle"]["state"] == "fault" and "test" in st["lifecycle"]["reason"]
     with pytest.raises(ApiError) as info:
