@@ -101,16 +101,32 @@ def test_an_object_too_large_for_the_open_hand_is_not_grasped(dxl_hand) -> None:
 
 @pytest.mark.backdoor("dynamixel")
 def test_an_injected_overload_is_the_alert_bit_on_the_bus_until_recovered(dxl_hand) -> None:
+    """The hand's servos ship with Overload off the Shutdown mask (a held grasp is a
+    stall at the current limit): an overload is the Alert bit with torque on, so the
+    host reads on and warns; Overheating is in the mask and shuts the servo down."""
     rig = dxl_hand("ruth", realtime=True)  # the reboot of the recovery takes real time
     assert rig.sim is not None
+    bus = rig.driver.bus
     rig.sim.call("fault", fault="overload", joint="palm_right")
     sample = rig.read()
-    assert [(f.joint, f.kind) for f in sample.faults] == [("palm_right", "hardware")]
+    assert [(f.joint, f.kind) for f in sample.faults] == [("palm_right", "status")]
     assert "overload" in sample.faults[0].message
+    assert "torque stays on" in sample.faults[0].message
+    assert np.isfinite(sample.position).all()
     # on the wire: the status ERR byte carries the Alert bit, Hardware Error Status bit 5
-    bus = rig.driver.bus
     assert bus.read(2, "Hardware Error Status") & 0x20
     assert 2 in bus.alerts
+    assert bus.read(2, "Torque Enable") == 1
     report = rig.driver.recover("palm_right")
     assert "overload" in report
+    assert not rig.read().faults
+
+    rig.sim.call("fault", fault="overheat", joint="palm_right")
+    sample = rig.read()
+    assert [(f.joint, f.kind) for f in sample.faults] == [("palm_right", "hardware")]
+    assert "overheating" in sample.faults[0].message.lower()
+    assert np.isnan(sample.position[rig.driver.joints.index(
+        next(j for j in rig.driver.joints if j.name == "palm_right"))])
+    assert bus.read(2, "Torque Enable") == 0
+    assert "overheating" in rig.driver.recover("palm_right").lower()
     assert not rig.read().faults
