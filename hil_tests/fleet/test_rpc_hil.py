@@ -4,6 +4,7 @@ the simulated hand (its servos' truth through the simulator's backdoor)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import subprocess
@@ -131,4 +132,8 @@ def test_a_grasp_over_zenoh_moves_the_simulated_hand_and_its_state_and_events_fo
     assert seqs == sorted(seqs) and all(m["hand"] == ruth.name for m in got_states)
     assert any(e.get("kind") == "request" and "grasp" in e["message"] for e in got_events)
     assert any(e.get("kind") == "transition" for e in got_events)
-    fleet.call(ruth.name, "release", {})
+    # open the hand again for the next test; on this loaded machine the daemon may have
+    # faulted while holding (a late read: the loop's margin, not the bridge), and the
+    # next test's `ready` recovers it
+    with contextlib.suppress(ApiError):
+        fleet.call(ruth.name, "release", {})
