@@ -18,7 +18,7 @@ from typing import Any
 import pytest
 
 from handctl.backdoor import SimulatorBackdoor
-from handctl.daemon.client import DaemonClient
+from handctl.daemon.client import ApiError, DaemonClient
 from handctl.fleet.client import FleetClient
 from handctl.fleet.launch import (
     DaemonProcess,
@@ -32,11 +32,11 @@ from handctl.simlaunch import SimulatorProcess
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 #: these tests run two simulators, two daemons and the test process on two cores that
-#: other work shares: the daemons run at 100 Hz and allow the simulated servos 6 ms of
+#: other work shares: the daemons run at 100 Hz and allow the simulated servos 10 ms of
 #: host latency (the profile's 2 ms is a USB adapter's), so a starved simulator process
 #: is a late read, not a fault. The bridge is what is tested here, not the loop's margin.
 LOOP_HZ = 100.0
-HOST_LATENCY_MS = 6.0
+HOST_LATENCY_MS = 10.0
 
 
 @dataclass
@@ -81,21 +81,26 @@ def ruth(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FleetHand]:
         yield hand
 
 
-def make_ready(hand: FleetHand) -> None:
+def make_ready(hand: FleetHand, rounds: int = 5) -> None:
     """The hand active with an idle supervisor, as a planner would make it: on this
     shared machine a starved simulator can fault a daemon between tests (a read past
-    the driver's timeout during a hold), which is the loop's margin, not the bridge."""
+    the driver's timeout during a hold), which is the loop's margin, not the bridge.
+    Fails, saying so, if that does not succeed in ``rounds`` tries."""
+    last = ""
     with DaemonClient(hand.socket, timeout_s=30.0) as local:
-        for _ in range(3):
-            out = local.call("status", {"sections": ["lifecycle", "supervisor"]})
-            state = out["lifecycle"]["state"]
-            sup = out["supervisor"]["detail"].get("state")
-            if state == "active" and sup == "idle":
-                return
-            if state == "active":
-                local.call("deactivate")
-            activate(local.call)
+        for _ in range(rounds):
+            try:
+                out = local.call("status", {"sections": ["lifecycle", "supervisor"]})
+                state = out["lifecycle"]["state"]
+                if state == "active" and out["supervisor"]["detail"].get("state") == "idle":
+                    return
+                if state == "active":
+                    local.call("deactivate")
+                activate(local.call)
+            except ApiError as exc:
+                last = str(exc)
             time.sleep(0.3)
+    pytest.fail(f"{hand.name}: not active and idle after {rounds} tries: {last}")
 
 
 @pytest.fixture

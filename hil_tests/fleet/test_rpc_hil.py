@@ -76,22 +76,21 @@ def test_out_of_limit_requests_are_refused_over_zenoh_exactly_as_over_the_socket
 
 
 def test_handctl_ctl_over_zenoh_refuses_with_the_socket_line_and_exit_status(
-        ruth: Any, tmp_path: Any, ready: Any) -> None:
+        ruth: Any, tmp_path: Any) -> None:
     from handctl.fleet.launch import planner_config
 
     cfg = planner_config(tmp_path / "p.json5", [ruth.port])
-    args = ["grasp", json.dumps({"grasp_current_a": 50})]
+    # a refusal of the dispatcher's own check (parameter names come before the lifecycle
+    # state), so a ruth daemon faulting on this loaded machine cannot change the answer;
+    # the supervisor's limit refusals are compared in the test above
+    args = ["grasp", json.dumps({"grasp_current_a": 0.5, "force": 3})]
     ctl = [sys.executable, "-m", "handctl.cli", "ctl"]
-    for _ in range(3):
-        ready(ruth)
-        z = subprocess.run([*ctl, "--zenoh", str(cfg), f"hands/{ruth.name}", *args],
-                           capture_output=True, text=True, timeout=60)
-        s = subprocess.run([*ctl, "--socket", str(ruth.socket), *args],
-                           capture_output=True, text=True, timeout=60)
-        if "code -32000" not in z.stderr + s.stderr:
-            break  # else the daemon faulted between the two (loaded machine): again
+    z = subprocess.run([*ctl, "--zenoh", str(cfg), f"hands/{ruth.name}", *args],
+                       capture_output=True, text=True, timeout=60)
+    s = subprocess.run([*ctl, "--socket", str(ruth.socket), *args],
+                       capture_output=True, text=True, timeout=60)
     assert z.returncode == s.returncode == 2
-    assert z.stderr == s.stderr and "grasp.grasp_current_a" in z.stderr
+    assert z.stderr == s.stderr and "grasp.force: unknown parameter" in z.stderr
     ok = subprocess.run([*ctl, "--zenoh", str(cfg), f"hands/{ruth.name}", "status",
                          "sections=[\"lifecycle\"]", "--compact"],
                         capture_output=True, text=True, timeout=60)
@@ -102,7 +101,6 @@ def test_handctl_ctl_over_zenoh_refuses_with_the_socket_line_and_exit_status(
 def test_a_grasp_over_zenoh_moves_the_simulated_hand_and_its_state_and_events_follow(
         ruth: Any, planner: Any, ready: Any) -> None:
     fleet = planner(ruth)
-    ready(ruth)
     states: list[dict[str, Any]] = []
     events: list[dict[str, Any]] = []
     lock = threading.Lock()
@@ -115,12 +113,23 @@ def test_a_grasp_over_zenoh_moves_the_simulated_hand_and_its_state_and_events_fo
 
     fleet.on_state(keep(states), ruth.name)
     fleet.on_events(keep(events), ruth.name)
-    tendon0 = _positions(ruth)[2]
-    fleet.call(ruth.name, "grasp", {})
-    deadline = time.monotonic() + 8.0
-    while time.monotonic() < deadline and abs(_positions(ruth)[2] - tendon0) < 100:
-        time.sleep(0.05)
-    assert abs(_positions(ruth)[2] - tendon0) >= 100  # the tendon servo turned
+    moved = False
+    why: list[Any] = []  # what the daemon said when a try did not move it
+    for _ in range(3):  # a daemon that faults on this loaded machine is readied again
+        ready(ruth)
+        tendon0 = _positions(ruth)[2]
+        try:
+            fleet.call(ruth.name, "grasp", {})
+        except ApiError:
+            continue  # it faulted between `ready` and the request: -32000, nothing moved
+        deadline = time.monotonic() + 8.0
+        while time.monotonic() < deadline and not moved:
+            moved = abs(_positions(ruth)[2] - tendon0) >= 100
+            time.sleep(0.05)
+        if moved:
+            break
+        why.append(fleet.call(ruth.name, "status", {"sections": ["lifecycle", "supervisor"]}))
+    assert moved, why  # the tendon servo turned (the simulator's truth)
     time.sleep(0.3)
     with lock:
         got_states, got_events = list(states), list(events)
