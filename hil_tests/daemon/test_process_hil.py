@@ -10,6 +10,7 @@ import itertools
 import json
 import os
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -195,4 +196,29 @@ def test_a_missing_port_is_one_line_exit_1(tmp_path: Path) -> None:
     assert out.stderr.strip() == ("rig daemon: cannot open serial port '/dev/nonexistent-ttyUSB9'"
                                   ": no such device (is it plugged in, is the simulator "
                                   "running?)")
+    assert out.stdout == "" and not (tmp_path / "s.sock").exists()
+
+
+@pytest.mark.backdoor("dynamixel")
+def test_a_failed_activation_is_one_line_exit_1(tmp_path: Path) -> None:
+    """--activate against a hand whose tendon servo is shut down (overheated): verified
+    fine (it answers), refused at enable -- the refusal the API would give, as one line
+    and exit 1, no traceback, no socket left behind."""
+    import shutil
+    import subprocess
+
+    profile = Path(__file__).resolve().parents[2] / "configs" / "ruth.toml"
+    handctl = shutil.which("handctl", path=str(Path(sys.executable).parent))
+    assert handctl is not None
+    with SimulatorProcess(["hand", "--profile", str(profile),
+                           "--faults", "overheat=tendon"]) as sim:
+        out = subprocess.run([handctl, "daemon", "--profile", str(profile), "--endpoints",
+                              json.dumps(sim.endpoints), "--socket", str(tmp_path / "s.sock"),
+                              "--no-record", "--activate", "--log-level", "error"],
+                             capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1, out
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith("handctl daemon: activation failed: "), out.stderr
+    assert "servo 3" in lines[0] and "overheating" in lines[0]
     assert out.stdout == "" and not (tmp_path / "s.sock").exists()

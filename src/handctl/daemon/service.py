@@ -31,11 +31,12 @@ from handctl.config import load_toml
 from handctl.daemon.lifecycle import State
 from handctl.daemon.loop import ControlLoop
 from handctl.daemon.methods import Dispatcher
+from handctl.daemon.rpc import RpcError
 from handctl.daemon.sdnotify import Notifier
 from handctl.daemon.server import ApiServer
 from handctl.daemon.settings import LoopSettings
 from handctl.daemon.telemetry import Telemetry, TelemetrySettings
-from handctl.errors import ConfigError
+from handctl.errors import ConfigError, HandctlError
 from handctl.hands.base import HANDS, Hand, HandModule, hand_module
 from handctl.supervisor.api import Supervisor
 
@@ -218,6 +219,10 @@ class Daemon:
         if cfg.activate:
             try:
                 self.dispatcher.call("activate")
+            except RpcError as exc:
+                # the same refusal the API would give, as one line for the command line
+                self._teardown("activation failed")
+                raise HandctlError(f"activation failed: {exc.message}") from exc
             except Exception:
                 self._teardown("activation failed")
                 raise
