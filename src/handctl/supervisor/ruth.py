@@ -125,7 +125,7 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
         if "pose" not in values:
             raise RequestError("move_to", "pose", "required parameter missing")
         x, y, phi_deg = values["pose"]
-        current = [self.value(j, "position") for j in PALM]
+        current = list(self._palm_now())
         try:
             plan = self.model.manipulation_map.plan(
                 current, (x, y, math.radians(phi_deg)), self.params.path_step_rad,
@@ -239,8 +239,18 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
             self.outcome = "no object: the tendon closed fully without a contact"
         return ok, {"tendon_rad": pos, "closed_rad": end}
 
+    def _palm_now(self) -> tuple[float, float]:
+        """The palm cranks (θ1, θ2), rad: measured, or where they are held when this
+        cycle's read did not reach them (a sync read stops at the first silent servo
+        and leaves NaN); the kinematics must never see NaN."""
+        out = []
+        for j in PALM:
+            v = self.value(j, "position")
+            out.append(v if math.isfinite(v) else self.setpoint.get(j, math.nan))
+        return out[0], out[1]
+
     def enter_checking(self) -> None:
-        t1, t2 = (self.value(j, "position") for j in PALM)
+        t1, t2 = self._palm_now()
         contact = self.value(TENDON, "position")
         radius = (self.radius_hint_mm if self.radius_hint_mm is not None
                   else self.model.object_radius_mm(t1, t2, contact))

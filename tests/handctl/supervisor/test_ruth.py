@@ -430,3 +430,27 @@ def test_missing_joint_or_bad_model_is_refused_at_construction():
     hand.name = "ruth"
     with pytest.raises(ValueError, match="tendon_closed_rad"):
         RuthSupervisor(hand)
+
+
+def test_palm_not_read_in_the_contact_cycle_checks_on_the_held_palm(rig):
+    """A sync read that stops at a silent palm servo leaves NaN for the palm in a cycle
+    whose tendon reading completes the contact: the check uses where the palm is held
+    (it does not move while closing) and never hands NaN to the five-bar kinematics."""
+    sup, feed, plant = rig
+    feed.step(sup, plant)
+    sup.request("grasp", {})
+    feed.run(sup, 1000, plant, until=lambda: sup.state == "closing")
+
+    def palm_silent_near_contact(d):
+        plant(d)
+        tendon = feed.position[feed.i("tendon")]
+        nan = math.nan if abs(tendon - CONTACT) < 1e-9 else None
+        for j in ("palm_left", "palm_right"):
+            feed.position[feed.i(j)] = nan if nan is not None else START[j]
+
+    feed.run(sup, 1000, palm_silent_near_contact, until=lambda: sup.state != "closing")
+    assert sup.state == "checking", sup.status()
+    feed.run(sup, 200, plant, until=lambda: sup.state == "holding")
+    assert sup.state == "holding", sup.status()
+    assert sup.grasp is not None and math.isfinite(sup.grasp.radius_mm)
+    assert not [e for e in feed.events() if e.kind == "fault"]
