@@ -128,7 +128,9 @@ def _body(args: Any) -> int:
             result.failure = str(exc)
         daemon.check()
         sim.check()
-        status = client.call("status", {"sections": ["loop", "supervisor", "lifecycle"]})
+        status = client.call("status", {"sections": ["loop", "supervisor", "lifecycle",
+                                                     "hand"]})
+        units = {j["name"]: j["unit"] for j in (status.get("hand") or {}).get("joints", [])}
         truth_samples = truth.snapshot()
         say("writing outputs (stopping the daemon: safe state, recording closed)")
         watcher.close()
@@ -141,7 +143,7 @@ def _body(args: Any) -> int:
     plot_path = out / "demo.png"
     if recording is not None and recording.exists():
         series = joint_series(recording)
-        plot_demo(plot_path, profile, series, truth_samples, result, ctx.t0)
+        plot_demo(plot_path, profile, series, truth_samples, result, ctx.t0, units)
         files["plot"] = str(plot_path)
     summary_path = out / "summary.json"
     files["summary"] = str(summary_path)

@@ -60,10 +60,16 @@ def joint_series(recording: Path) -> dict[str, Any]:
             "commanded": commanded, "messages": len(records)}
 
 
+def _scaled(unit: str) -> tuple[float, str]:
+    """Plot scale and unit for a joint's unit (rad -> deg, m -> mm)."""
+    return {"rad": (180.0 / math.pi, "deg"), "m": (1e3, "mm")}.get(unit, (1.0, unit))
+
+
 def plot_demo(path: Path, hand: str, series: dict[str, Any], truth: Sequence[TruthSample],
-              result: ProgramResult, t0: float) -> Path:
+              result: ProgramResult, t0: float, units: dict[str, str] | None = None) -> Path:
     """Write the figure to ``path`` (PNG); ``t0`` (monotonic s) is the time axis's zero:
-    the program's start, which the phases' times are relative to."""
+    the program's start, which the phases' times are relative to. ``units``: joint ->
+    its unit (``rad`` drawn in degrees, ``m`` in mm)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -79,24 +85,42 @@ def plot_demo(path: Path, hand: str, series: dict[str, Any], truth: Sequence[Tru
                         for p in poses])
         for k, axis in enumerate("xyz"[:width]):
             ax_pos.plot(tt, xyz[:, k], label=f"object {axis} (truth)")
-        ax_ang.plot(tt, [p["angle_deg"] for p in poses], label="object angle (truth)")
+        if hand == "heidari":
+            # the object is fixed by design; what the world shows is the tendons' pull
+            for key in ("thumb_tension_n", "index_tension_n"):
+                ax_ang.plot(tt, [float(s.truth.get(key, math.nan)) for s in truth],
+                            label=f"{key.split('_')[0]} tendon tension (truth)")
+            ax_ang.set_ylabel("tendon tension, N")
+        else:
+            ax_ang.plot(tt, [p["angle_deg"] for p in poses], label="object angle (truth)")
+            ax_ang.set_ylabel("object angle, deg")
+    planned_drawn: set[tuple[float, ...]] = set()
     for c in result.comparisons:
         planned = c.planned.get("pose")
-        if isinstance(planned, list) and len(planned) == 3:
+        if isinstance(planned, list) and len(planned) == 3 and \
+                tuple(planned) not in planned_drawn:
+            planned_drawn.add(tuple(planned))
             for k, axis in enumerate("xy"):
                 ax_pos.axhline(planned[k], ls="--", lw=0.8, color=f"C{k}",
                                label=f"planned {axis}")
             ax_ang.axhline(planned[2], ls="--", lw=0.8, color="C0", label="planned yaw")
     t_s = series["t_s"] - t0
     measured = series["position"]
+    shown_units: set[str] = set()
     for j, name in enumerate(series["joints"]):
+        scale, unit = _scaled((units or {}).get(name, "rad"))
         column = measured[:, j] if measured.size else np.array([])
-        if column.size and np.isfinite(column).any():
-            ax_joint.plot(t_s, np.degrees(column), label=f"{name} (measured)")
+        finite = np.isfinite(column) if column.size else np.zeros(0, dtype=bool)
+        if finite.any():
+            # cycles whose read did not reach the joint (NaN) are left out, not drawn as 0
+            ax_joint.plot(t_s[finite], scale * column[finite],
+                          label=f"{name} (measured, {unit})")
+            shown_units.add(unit)
         elif name in series["commanded"]:
             ts, vs = series["commanded"][name]
-            ax_joint.step(np.asarray(ts) - t0, np.degrees(vs), where="post",
-                          label=f"{name} (commanded; no feedback)")
+            ax_joint.step(np.asarray(ts) - t0, scale * np.asarray(vs), where="post",
+                          label=f"{name} (commanded, {unit}; no feedback)")
+            shown_units.add(unit)
     for ax in axes:
         for k, p in enumerate(result.phases):
             ax.axvspan(p.started_s, p.ended_s, color=f"C{k % 10}", alpha=0.08)
@@ -106,8 +130,7 @@ def plot_demo(path: Path, hand: str, series: dict[str, Any], truth: Sequence[Tru
         ax_pos.text(p.started_s, ax_pos.get_ylim()[1], p.name,
                     va="top", fontsize=8)
     ax_pos.set_ylabel("object position, mm")
-    ax_ang.set_ylabel("object angle, deg")
-    ax_joint.set_ylabel("joint position, deg")
+    ax_joint.set_ylabel(f"joint position, {' / '.join(sorted(shown_units)) or 'deg'}")
     ax_joint.set_xlabel("time since the program started, s")
     fig.suptitle(f"handctl demo --profile {hand}")
     fig.tight_layout()

@@ -193,10 +193,18 @@ class DemoContext:
             record.ended_by = str(ev.get("message", ""))
         if hold_s > 0:
             time.sleep(hold_s)
-            sup = self.supervisor()
-            if sup.get("state") != "holding":
-                raise SequenceFailed(f"{name}: the supervisor left holding: "
-                                     f"{sup.get('status_line')}")
+            # a monitored hold (a late cycle) thaws back to holding by itself within
+            # resume_after_s; anything else (released, stopped) is a failure
+            deadline = time.monotonic() + 3.0 * self.timeout_scale
+            while True:
+                sup = self.supervisor()
+                state = sup.get("state")
+                if state == "holding":
+                    break
+                if state not in ("fault_hold",) or time.monotonic() > deadline:
+                    raise SequenceFailed(f"{name}: the supervisor left holding: "
+                                         f"{sup.get('status_line')}")
+                time.sleep(0.05)
             record.ended_by = f"held {hold_s:g} s ({sup.get('status_line')})"
         record.ok = True
         record.ended_s = self.now()
