@@ -313,9 +313,29 @@ class Operations:
             loop.event("warning", f"unknown supervisor action {decision.action!r}",
                        throttle=True)
             return
-        problems = [f"{b}: {p}" for b, p in plant.each(fn, decision.action, timeout).items() if p]
+        action = decision.action
+        failed = {b: p for b, p in plant.each(fn, action, timeout).items() if p}
+        # errors the adapter raised on a live bus (not a dead or hung bus, not a refusal)
+        answered = {b: p for b, p in failed.items()
+                    if not p.startswith(("dead", f"{action} refused", f"{action} not done"))}
+        if answered and action == "safe_stop":
+            # idempotent: one lost reply on a loaded bus gets a second try before a fault
+            failed = {b: p for b, p in plant.each(fn, action, timeout).items()
+                      if p and b in failed}
+        elif answered and len(answered) == len(failed) and action == "hold":
+            # A hold reads the joints it freezes; a joint that did not answer keeps its
+            # last goal. That is the supervisor's staged degradation at work, not a
+            # lifecycle fault: its monitor escalates (hold -> safe -> stop) while the
+            # feedback stays stale, and the stale backstop faults the daemon after
+            # --stale-fault seconds. A dead or hung bus is still a fault at once.
+            loop.event("warning", "hold incomplete (the joints that answered hold, the "
+                       "others keep their last goal): " + "; ".join(
+                           f"{b}: {p}" for b, p in answered.items()),
+                       throttle="hold-incomplete")
+            return
+        problems = [f"{b}: {p}" for b, p in failed.items()]
         if problems:
-            self.fault(f"{decision.action} failed: " + "; ".join(problems))
+            self.fault(f"{action} failed: " + "; ".join(problems))
 
     def poll_recoveries(self) -> None:
         """Report recoveries that finished."""
