@@ -107,7 +107,10 @@ def _body(args: Any) -> int:
         stack.callback(sim.stop)
         sim.launch()
         say(f"starting daemon: handctl daemon --endpoints {sim.endpoints.json()}")
-        daemon = DaemonProcess(profile, sim.endpoints, sock_dir / "handctl.sock", out)
+        # activated through the API below (not --activate), so that a device refusing
+        # activation is recovered as a user's program would, not a failed start
+        daemon = DaemonProcess(profile, sim.endpoints, sock_dir / "handctl.sock", out,
+                               activate=False)
         stack.callback(daemon.stop)
         daemon.launch()
         recording = daemon.recording
@@ -120,6 +123,7 @@ def _body(args: Any) -> int:
         stack.callback(truth.close)
         ctx = DemoContext(profile, client, watcher, truth, say)
         try:
+            ctx.activate()
             result = run_program(ctx)
         except HandctlError as exc:
             daemon.check()  # a dead child is the reason, with its stderr

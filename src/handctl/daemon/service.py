@@ -31,11 +31,12 @@ from handctl.config import load_toml
 from handctl.daemon.lifecycle import State
 from handctl.daemon.loop import ControlLoop
 from handctl.daemon.methods import Dispatcher
+from handctl.daemon.rpc import RpcError
 from handctl.daemon.sdnotify import Notifier
 from handctl.daemon.server import ApiServer
 from handctl.daemon.settings import LoopSettings
 from handctl.daemon.telemetry import Telemetry, TelemetrySettings
-from handctl.errors import ConfigError
+from handctl.errors import ConfigError, HandctlError
 from handctl.hands.base import HANDS, Hand, HandModule, hand_module
 from handctl.supervisor.api import Supervisor
 
@@ -210,6 +211,15 @@ class Daemon:
         if cfg.activate:
             try:
                 self.dispatcher.call("activate")
+            except RpcError as exc:
+                # a device that refuses activation (a servo with a latched alert) is a
+                # device failure with its facts, one line for `handctl daemon`, not a
+                # traceback of the API's error type
+                self._teardown("activation failed")
+                problems = "; ".join(str(p) for p in (exc.data or {}).get("problems", []))
+                raise HandctlError(f"--activate: {exc.message}"
+                                   + (f" ({problems})" if problems and problems not in
+                                      exc.message else "")) from None
             except Exception:
                 self._teardown("activation failed")
                 raise

@@ -171,6 +171,8 @@ class DemoContext:
                 after = int(seen["seq"])
         if done_to is not None:
             def matches(ev: Event) -> bool:
+                if ev.get("kind") == "lifecycle" and ev.get("to") == "fault":
+                    return True  # the daemon faulted: the supervisor is no longer stepped
                 # a fault event is a transition into a fault state (fault_hold, safe ...)
                 if ev.get("kind") not in ("transition", "fault") \
                         or ev.get("origin") != "supervisor":
@@ -182,6 +184,8 @@ class DemoContext:
 
             ev = self.events.wait_for(matches, after_seq=after,
                                       timeout_s=timeout_s * self.timeout_scale)
+            if ev is not None and ev.get("kind") == "lifecycle":
+                raise SequenceFailed(f"{name}: the daemon went to fault: {ev.get('reason')}")
             if ev is None or ev.get("to") != done_to:
                 sup = self.supervisor()
                 why = (f"went to {ev.get('to')} ({ev.get('message')})" if ev is not None else
@@ -227,6 +231,30 @@ class DemoContext:
                 if note not in record.notes:
                     record.notes.append(note)
                 time.sleep(0.2)
+
+    def activate(self) -> None:
+        """``activate`` the daemon (inactive -> active); a device that refuses (a servo
+        with a latched overload) is recovered (``recover``: reboot, settings restored)
+        and activation tried once more, as a user's start-up script would."""
+        try:
+            self.client.call("activate")
+            return
+        except ApiError as exc:
+            if exc.code != -32001:
+                raise SequenceFailed(f"activate refused: {exc}") from None
+            first = str(exc)
+        self.progress(f"activate failed ({first[:100]}); recover, then activate again")
+        try:
+            state = self.client.call("status", {"sections": ["lifecycle"]})["lifecycle"]
+            if state["state"] != "fault":
+                # the failed activation left the hand inactive: recover needs fault
+                self.client.call("emergency_stop", {"reason": f"demo: {first}"})
+            self.client.call("recover")
+            self.client.call("activate")
+        except ApiError as exc:
+            raise SequenceFailed(f"activate failed ({first}); recovery failed: {exc}"
+                                 ) from None
+        self.result.notes.append(f"activation failed ({first}); recovered and activated")
 
     def snap(self, label: str) -> dict[str, Any]:
         """Record the truth now under ``label`` and return it."""

@@ -61,13 +61,21 @@ def faults_and_handling(events: list[Event]) -> tuple[list[dict[str, Any]], dict
         if kind != "fault" and not is_lifecycle_fault:
             continue
         handled = "not resolved before the end"
+        daemon_level = ev.get("to") is None  # a daemon fault: its lifecycle handles it
         for later in events[i + 1:]:
-            if later.get("kind") in ("transition", "fault") and later.get("from") == ev.get("to"):
+            if daemon_level and later.get("kind") == "lifecycle" and \
+                    later.get("from") == "fault":
+                after_s = float(later["t_s"]) - float(ev["t_s"])
+                handled = f"{later.get('message')} (+{after_s:.2f} s)"
+                break
+            if not daemon_level and later.get("kind") in ("transition", "fault") and \
+                    later.get("from") == ev.get("to"):
                 after_s = float(later["t_s"]) - float(ev["t_s"])
                 handled = f"{later.get('message')} (+{after_s:.2f} s)"
                 break
         faults.append({"t_s": round(float(ev.get("t_s", t0)) - t0, 3),
-                       "state": ev.get("to"), "message": ev.get("message", ""),
+                       "state": ev.get("to") or "daemon fault",
+                       "message": ev.get("message", ""),
                        "handled": handled})
     return faults, dict(warnings.most_common())
 
