@@ -78,7 +78,8 @@ def test_cli_reports_silence_clearly(make_dxl: Callable[..., DxlRig],
 
 
 def test_demo_runs_end_to_end() -> None:
-    result = _handctl("demo", "--cycles", "50")
+    # the walk-through is `handctl dxl demo`; `handctl demo` is the whole-hand demo
+    result = _handctl("dxl", "demo", "--cycles", "50")
     assert result.returncode == 0, result.stdout + result.stderr
     assert "demo completed" in result.stdout
     assert "servo 7: no reply to PING 7" in result.stdout
