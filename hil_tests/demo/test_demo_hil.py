@@ -46,8 +46,7 @@ def _run_demo(profile: str, out: Path) -> dict:
     t0 = time.monotonic()
     proc = _handctl("demo", "--profile", profile, "--out", str(out), "--json")
     wall = time.monotonic() - t0
-    assert proc.returncode == 0, f"exit {proc.returncode}\n{proc.stdout[-3000:]}\n" \
-                                 f"{proc.stderr[-3000:]}"
+    assert proc.returncode == 0, f"exit {proc.returncode}: {proc.stderr[-1500:]}"
     assert wall < 90.0, f"the demo took {wall:.0f} s"
     summary = json.loads(proc.stdout)
     assert summary == json.loads((out / "summary.json").read_text())

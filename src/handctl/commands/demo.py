@@ -159,8 +159,10 @@ def _body(args: Any) -> int:
     else:
         print(render_text(summary))
     if not summary["ok"]:
-        print(f"handctl demo: {profile}: {' '.join(summary['reason'].split())}",
-              file=sys.stderr)
+        reason = " ".join(summary["reason"].split())
+        if len(reason) > 400:  # the supervisor's reasons can be long; all of it is in the file
+            reason = f"{reason[:400]}... (whole reason in {summary_path})"
+        print(f"handctl demo: {profile}: {reason}", file=sys.stderr)
         return 1
     return 0
 

@@ -182,8 +182,26 @@ class DemoContext:
                     return True
                 return to == done_to and (done_from is None or ev.get("from") == done_from)
 
-            ev = self.events.wait_for(matches, after_seq=after,
-                                      timeout_s=timeout_s * self.timeout_scale)
+            deadline = time.monotonic() + timeout_s * self.timeout_scale
+
+            def done_or_safe(ev: Event) -> bool:
+                return matches(ev) or (ev.get("origin") == "supervisor"
+                                       and ev.get("to") == "safe")
+
+            while True:
+                ev = self.events.wait_for(done_or_safe, after_seq=after,
+                                          timeout_s=max(0.0, deadline - time.monotonic()))
+                if ev is None or ev.get("to") != "safe" or "safe" in fail_to:
+                    break
+                # The safe state: a recoverable unit is rebooted and the phase resumed
+                # (safe -> recovering -> ...) within recover_delay_s; without that the
+                # supervisor waits for a new request and this phase cannot finish.
+                after = int(ev["seq"])
+                left = self.events.wait_for(lambda e: e.get("from") == "safe",
+                                            after_seq=after, timeout_s=3.0 * self.timeout_scale)
+                if left is None:
+                    break
+                after = int(left["seq"])
             if ev is not None and ev.get("kind") == "lifecycle":
                 raise SequenceFailed(f"{name}: the daemon went to fault: {ev.get('reason')}")
             if ev is None or ev.get("to") != done_to:
@@ -224,7 +242,9 @@ class DemoContext:
             try:
                 return self.client.call(method, params)
             except ApiError as exc:
-                transient = exc.code == -32602 and "hand is in" in str(exc)
+                text = str(exc)
+                transient = exc.code == -32602 and ("hand is in" in text
+                                                    or "(state fault_hold)" in text)
                 if not transient or time.monotonic() > deadline:
                     raise SequenceFailed(f"{name}: {method} refused: {exc}") from None
                 note = f"{method} refused while {str(exc).split(': ', 2)[-1][:120]}; retried"
@@ -232,29 +252,36 @@ class DemoContext:
                     record.notes.append(note)
                 time.sleep(0.2)
 
-    def activate(self) -> None:
-        """``activate`` the daemon (inactive -> active); a device that refuses (a servo
-        with a latched overload) is recovered (``recover``: reboot, settings restored)
-        and activation tried once more, as a user's start-up script would."""
-        try:
-            self.client.call("activate")
-            return
-        except ApiError as exc:
-            if exc.code != -32001:
-                raise SequenceFailed(f"activate refused: {exc}") from None
-            first = str(exc)
-        self.progress(f"activate failed ({first[:100]}); recover, then activate again")
-        try:
-            state = self.client.call("status", {"sections": ["lifecycle"]})["lifecycle"]
-            if state["state"] != "fault":
-                # the failed activation left the hand inactive: recover needs fault
-                self.client.call("emergency_stop", {"reason": f"demo: {first}"})
-            self.client.call("recover")
-            self.client.call("activate")
-        except ApiError as exc:
-            raise SequenceFailed(f"activate failed ({first}); recovery failed: {exc}"
-                                 ) from None
-        self.result.notes.append(f"activation failed ({first}); recovered and activated")
+    def activate(self, attempts: int = 3) -> None:
+        """``activate`` the daemon (inactive -> active), as a user's start-up script
+        would: a device that did not answer in time (a loaded bus) is tried again; a
+        device that refuses (a servo with a latched overload) is recovered first
+        (``recover``: reboot, settings restored; it needs the fault state)."""
+        failures: list[str] = []
+        for _ in range(attempts):
+            try:
+                self.client.call("activate")
+                break
+            except ApiError as exc:
+                if exc.code != -32001:
+                    raise SequenceFailed(f"activate refused: {exc}") from None
+                failures.append(str(exc))
+                self.progress(f"activate failed ({str(exc)[:100]}); trying again")
+            try:
+                state = self.client.call("status", {"sections": ["lifecycle"]})["lifecycle"]
+                if state["state"] == "fault" or "HardwareError" in failures[-1]:
+                    if state["state"] != "fault":
+                        self.client.call("emergency_stop",
+                                         {"reason": "demo: recover a device that refused "
+                                                    "activation"})
+                    self.client.call("recover")
+            except ApiError as exc:
+                raise SequenceFailed(f"activate failed ({failures[-1]}); recovery failed: "
+                                     f"{exc}") from None
+        else:
+            raise SequenceFailed(f"activate failed {attempts} times; last: {failures[-1]}")
+        for failure in failures:
+            self.result.notes.append(f"activation failed ({failure}); tried again")
 
     def snap(self, label: str) -> dict[str, Any]:
         """Record the truth now under ``label`` and return it."""
