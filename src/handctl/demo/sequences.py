@@ -40,12 +40,12 @@ from handctl.errors import HandctlError
 
 #: how far the achieved object pose may be from the planned one
 TOLERANCES: dict[str, dict[str, float]] = {
-    # The object: the planned pose is the palm's; the object sits between the three
-    # fingers and is carried by them, not fixed to the palm. Once the arm's support
-    # goes (the world drops it when the palm moves) it settles in the grasp under
-    # gravity: measured 3.7 mm off the centroid after a 5 mm / 5° move (the world's
-    # HIL test bounds the offset by 3 mm on a supported object). 5 mm and 2° allow
-    # that plus the palm's own error below.
+    # The object: the map plans the centroid of the fingers' bases P2 P3 P4 (the
+    # controller's object pose); the simulated object sits where the three closing
+    # fingers meet it, near the incentre of that triangle. The two coincide only for
+    # an equilateral triangle (the start pose); after this move they are 3.6-3.8 mm
+    # apart (measured in every run, the incentre 0.6 mm from the object). 5 mm and 2°
+    # allow that model difference plus the palm's own error below.
     "ruth": {"position_mm": 5.0, "angle_deg": 2.0},
     # The palm itself (the centroid of the fingers' bases P2 P3 P4 and its angle in
     # the world's truth): the path ends within reach_tolerance_rad = 0.03 rad of the
