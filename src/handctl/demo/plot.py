@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from handctl.demo.context import ProgramResult
 from handctl.demo.observe import TruthSample, object_pose
-from handctl.demo.sequences import ProgramResult
 from handctl.fileio import atomic_write_bytes
 
 

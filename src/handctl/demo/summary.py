@@ -20,8 +20,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from handctl.demo.context import ProgramResult
 from handctl.demo.observe import Event
-from handctl.demo.sequences import ProgramResult
 
 
 def loop_figures(loop: dict[str, Any]) -> dict[str, Any]:
