@@ -105,7 +105,10 @@ def test_an_injected_overload_is_the_alert_bit_on_the_bus_until_recovered(dxl_ha
     assert rig.sim is not None
     rig.sim.call("fault", fault="overload", joint="palm_right")
     sample = rig.read()
-    assert [(f.joint, f.kind) for f in sample.faults] == [("palm_right", "hardware")]
+    # the hand's servos ship with Overload off their Shutdown mask (a held current-limited
+    # grasp is a stall), so torque stays on and the alert is a `status` warning with
+    # valid values, not a `hardware` fault (docs/simulated_hands.md, "How the servos ship")
+    assert [(f.joint, f.kind) for f in sample.faults] == [("palm_right", "status")]
     assert "overload" in sample.faults[0].message
     # on the wire: the status ERR byte carries the Alert bit, Hardware Error Status bit 5
     bus = rig.driver.bus
