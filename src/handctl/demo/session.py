@@ -45,7 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from handctl.backdoor import SimulatorBackdoor
-from handctl.daemon.client import DaemonClient
+from handctl.daemon.client import ApiError, DaemonClient
 from handctl.demo.children import ChildFailed, ReadyChild, module_argv, parse_ready
 from handctl.hands.base import profile_path
 
@@ -183,7 +183,7 @@ class DaemonProcess:
                            "--endpoints", json.dumps(buses), "--socket", str(self.socket),
                            "--log-format", "json"]
         args += ["--record", str(record_dir)] if record_dir is not None else ["--no-record"]
-        if activate:
+        if activate:  # only for launch() alone; start() activates through the API
             args.append("--activate")
         args += list(extra_args)
         self.child = ReadyChild("daemon", module_argv("handctl.cli", *args))
@@ -193,11 +193,33 @@ class DaemonProcess:
     def start(cls, profile: str | Path, endpoints: HandEndpoints | Mapping[str, str],
               socket: Path, record_dir: Path | None, extra_args: Sequence[str] = (),
               *, activate: bool = True, ready_timeout_s: float = 30.0) -> DaemonProcess:
-        """Start the daemon and wait for its READY line (hand configured, and active
-        when ``activate``); returns the running process. :meth:`client` talks to it."""
-        daemon = cls(profile, endpoints, socket, record_dir, extra_args, activate=activate)
+        """Start the daemon and wait for its READY line (hand configured), then, when
+        ``activate``, :meth:`activate` it (through the API, with a retry after a
+        timeout); returns the running process. :meth:`client` talks to it."""
+        daemon = cls(profile, endpoints, socket, record_dir, extra_args, activate=False)
         daemon.launch(ready_timeout_s)
+        if activate:
+            try:
+                daemon.activate()
+            except BaseException:
+                daemon.stop()
+                raise
         return daemon
+
+    def activate(self, attempts: int = 3) -> dict[str, Any]:
+        """``activate`` through the API; a device that did not answer in time (one reply
+        lost on a loaded bus during enable) is tried again, up to ``attempts`` times.
+        Any other refusal, or the last timeout, raises :class:`ChildFailed` naming it.
+        Returns the ``activate`` result."""
+        with DaemonClient(self.socket, timeout_s=15.0) as client:
+            for attempt in range(1, attempts + 1):
+                try:
+                    result: dict[str, Any] = client.call("activate")
+                    return result
+                except ApiError as exc:
+                    if exc.code != -32001 or "Timeout" not in str(exc) or attempt == attempts:
+                        raise ChildFailed("daemon", f"activate failed: {exc}") from None
+        raise AssertionError("unreachable")
 
     def launch(self, ready_timeout_s: float = 30.0) -> dict[str, Any]:
         """Start the child (if not yet); returns its READY object."""
@@ -208,7 +230,8 @@ class DaemonProcess:
     @property
     def ready(self) -> dict[str, Any]:
         """The daemon's READY object (``socket``, ``hand``, ``state``, ``rate_hz``,
-        ``recording``)."""
+        ``recording``), as printed at start-up: ``state`` is the one before
+        :meth:`activate` (ask ``status`` for the present one)."""
         return self.child.ready
 
     @property

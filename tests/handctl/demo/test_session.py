@@ -81,7 +81,8 @@ def test_hand_and_daemon_up_status_and_down(tmp_path: Path) -> None:
             DaemonProcess.start("ruth", sim.endpoints, tmp_path / "d.sock",
                                 tmp_path / "rec") as daemon:
         assert set(sim.endpoints.buses) == {"dxl"}
-        assert daemon.ready["hand"] == "ruth" and daemon.ready["state"] == "active"
+        # READY comes before the activation through the API (with its retry)
+        assert daemon.ready["hand"] == "ruth" and daemon.ready["state"] == "inactive"
         status = daemon.client().call("status", {"sections": ["lifecycle", "hand"]})
         assert status["lifecycle"]["state"] == "active"
         assert status["hand"]["endpoints"] == sim.endpoints.buses
