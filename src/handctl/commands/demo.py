@@ -89,6 +89,7 @@ def _body(args: Any) -> int:
     profile = args.profile
     out = args.out or output_dir(str(Path("demo-out") /
                                      f"{profile}-{time.strftime('%Y%m%dT%H%M%S')}"))
+    out = out.resolve()  # the summary says where the files are: absolute paths
     quiet = bool(args.json)
 
     def say(text: str) -> None:
