@@ -43,8 +43,12 @@ def _children_of(pid_marker: str) -> list[str]:
 
 
 def _run_demo(profile: str, out: Path) -> dict:
+    return _run_demo_args(profile, out)
+
+
+def _run_demo_args(profile: str, out: Path, *extra: str) -> dict:
     t0 = time.monotonic()
-    proc = _handctl("demo", "--profile", profile, "--out", str(out), "--json")
+    proc = _handctl("demo", "--profile", profile, "--out", str(out), "--json", *extra)
     wall = time.monotonic() - t0
     assert proc.returncode == 0, f"exit {proc.returncode}: {proc.stderr[-1500:]}"
     assert wall < 90.0, f"the demo took {wall:.0f} s"
@@ -116,3 +120,19 @@ def test_heidari_demo_is_open_loop_and_says_so(tmp_path: Path) -> None:
     assert summary["truth"]["grasped"]["thumb_tension_n"] > 0.5
     assert summary["truth"]["released"]["encloses"] is False
     _check_outputs(summary, {"/hand/state", "/hand/command", "/supervisor/events"})
+
+
+@pytest.mark.backdoor("dynamixel")
+def test_a_servo_that_starts_overloaded_is_recovered_and_reported(tmp_path: Path) -> None:
+    """``--faults overload=tendon``: the tendon servo refuses torque until a reboot, so
+    activation fails; the program recovers it (reboot, settings restored), activates
+    again, runs the whole sequence, and the summary says what happened and how."""
+    summary = _run_demo_args("ruth", tmp_path / "ruth-overload", "--faults", "overload=tendon")
+    assert summary["ok"]
+    note = next(n for n in summary["notes"] if n.startswith("activation failed"))
+    assert "servo 3" in note and "overload" in note
+    # the emergency stop that puts the hand in fault for `recover`, and the reboot after it
+    fault = next(f for f in summary["faults"] if f["state"] == "daemon fault")
+    assert "tendon" in fault["handled"] and "rebooted (overload)" in fault["handled"]
+    assert summary["lifecycle"] == "active"
+    assert [p["name"] for p in summary["phases"]] == ["grasp", "manipulate", "release"]

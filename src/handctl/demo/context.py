@@ -101,11 +101,19 @@ class DemoContext:
         detail["status_line"] = status["supervisor"].get("status", "")
         return detail
 
-    def estimates(self) -> dict[str, Any]:
-        """The hand's own estimates (``status`` state.estimates)."""
-        est: dict[str, Any] = self.client.call("status", {"sections": ["state"]})["state"] \
-            .get("estimates") or {}
-        return est
+    def estimates(self, *required: str, timeout_s: float = 3.0) -> dict[str, Any]:
+        """The hand's own estimates (``status`` state.estimates), once every ``required``
+        one is a number (a cycle whose read missed a joint has none: ask again)."""
+        deadline = time.monotonic() + timeout_s * self.timeout_scale
+        while True:
+            est: dict[str, Any] = self.client.call("status", {"sections": ["state"]})[
+                "state"].get("estimates") or {}
+            if all(isinstance(est.get(k), int | float) for k in required):
+                return est
+            if time.monotonic() > deadline:
+                raise SequenceFailed(f"the hand's estimates {', '.join(required)} are not "
+                                     f"available: {est}")
+            time.sleep(0.05)
 
     def run_phase(self, name: str, method: str | None, params: dict[str, Any], *,
                   done_to: str | None, done_from: str | None = None,
@@ -119,46 +127,26 @@ class DemoContext:
         after = self.events.last_seq
         record = PhaseRecord(name, False, started, started, method, params)
         self.result.phases.append(record)
-        if method is not None:
-            record.reply = self._call_retrying(name, method, params, record)
-            seen = self.events.wait_for(
-                lambda ev: ev.get("kind") == "request" and ev.get("method") == method,
-                after_seq=after, timeout_s=5.0)
-            if seen is not None:
-                after = int(seen["seq"])
+        deadline = time.monotonic() + timeout_s * self.timeout_scale
+        ev: Event | None = None
+        for _ in range(3):
+            if method is not None:
+                record.reply = self._call_retrying(name, method, params, record)
+                seen = self.events.wait_for(
+                    lambda e: e.get("kind") == "request" and e.get("method") == method,
+                    after_seq=after, timeout_s=5.0)
+                if seen is not None:
+                    after = int(seen["seq"])
+            if done_to is None:
+                break
+            ev = self._wait_done(method, done_to, done_from, fail_to, after, deadline)
+            if ev is None or ev.get("kind") != "request":
+                break
+            # accepted, then dropped: the hand went into a hold before the request took
+            # effect (a late cycle); it is sent again once the hold has cleared
+            after = int(ev["seq"])
+            record.notes.append(f"{ev.get('message')}; sent again")
         if done_to is not None:
-            def matches(ev: Event) -> bool:
-                if ev.get("kind") == "lifecycle" and ev.get("to") == "fault":
-                    return True  # the daemon faulted: the supervisor is no longer stepped
-                # a fault event is a transition into a fault state (fault_hold, safe ...)
-                if ev.get("kind") not in ("transition", "fault") \
-                        or ev.get("origin") != "supervisor":
-                    return False
-                to = ev.get("to")
-                if to in fail_to:
-                    return True
-                return to == done_to and (done_from is None or ev.get("from") == done_from)
-
-            deadline = time.monotonic() + timeout_s * self.timeout_scale
-
-            def done_or_safe(ev: Event) -> bool:
-                return matches(ev) or (ev.get("origin") == "supervisor"
-                                       and ev.get("to") == "safe")
-
-            while True:
-                ev = self.events.wait_for(done_or_safe, after_seq=after,
-                                          timeout_s=max(0.0, deadline - time.monotonic()))
-                if ev is None or ev.get("to") != "safe" or "safe" in fail_to:
-                    break
-                # The safe state: a recoverable unit is rebooted and the phase resumed
-                # (safe -> recovering -> ...) within recover_delay_s; without that the
-                # supervisor waits for a new request and this phase cannot finish.
-                after = int(ev["seq"])
-                left = self.events.wait_for(lambda e: e.get("from") == "safe",
-                                            after_seq=after, timeout_s=3.0 * self.timeout_scale)
-                if left is None:
-                    break
-                after = int(left["seq"])
             if ev is not None and ev.get("kind") == "lifecycle":
                 raise SequenceFailed(f"{name}: the daemon went to fault: {ev.get('reason')}")
             if ev is None or ev.get("to") != done_to:
@@ -189,6 +177,41 @@ class DemoContext:
         record.ended_s = self.now()
         return record
 
+    def _wait_done(self, method: str | None, done_to: str, done_from: str | None,
+                   fail_to: tuple[str, ...], after: int, deadline: float) -> Event | None:
+        """The event that ends a phase: the supervisor's transition into ``done_to``
+        (from ``done_from``) or into one of ``fail_to``, the daemon's fault, the
+        request dropped, or the safe state with no recovery after it; None on timeout."""
+        def matches(ev: Event) -> bool:
+            if ev.get("kind") == "lifecycle" and ev.get("to") == "fault":
+                return True  # the daemon faulted: the supervisor is no longer stepped
+            if method is not None and ev.get("kind") == "request" and \
+                    str(ev.get("message", "")).startswith(f"{method} dropped"):
+                return True
+            # a fault event is a transition into a fault state (fault_hold, safe ...)
+            if ev.get("kind") not in ("transition", "fault") \
+                    or ev.get("origin") != "supervisor":
+                return False
+            to = ev.get("to")
+            if to in fail_to or to == "safe":
+                return True
+            return to == done_to and (done_from is None or ev.get("from") == done_from)
+
+        while True:
+            ev = self.events.wait_for(matches, after_seq=after,
+                                      timeout_s=max(0.0, deadline - time.monotonic()))
+            if ev is None or ev.get("to") != "safe" or "safe" in fail_to:
+                return ev
+            # The safe state: a recoverable unit is rebooted and the phase resumed
+            # (safe -> recovering -> ...) within recover_delay_s; without that the
+            # supervisor waits for a new request and this phase cannot finish.
+            after = int(ev["seq"])
+            left = self.events.wait_for(lambda e: e.get("from") == "safe",
+                                        after_seq=after, timeout_s=3.0 * self.timeout_scale)
+            if left is None:
+                return ev
+            after = int(left["seq"])
+
     def _call_retrying(self, name: str, method: str, params: dict[str, Any],
                        record: PhaseRecord, patience_s: float = 5.0) -> Any:
         """``method``; a refusal because the hand is in a fault state *right now* (a
@@ -200,8 +223,8 @@ class DemoContext:
                 return self.client.call(method, params)
             except ApiError as exc:
                 text = str(exc)
-                transient = exc.code == -32602 and ("hand is in" in text
-                                                    or "(state fault_hold)" in text)
+                transient = exc.code == -32602 and any(
+                    t in text for t in ("hand is in", "(state fault_hold)", "busy (fault_hold)"))
                 if not transient or time.monotonic() > deadline:
                     raise SequenceFailed(f"{name}: {method} refused: {exc}") from None
                 note = f"{method} refused while {str(exc).split(': ', 2)[-1][:120]}; retried"
@@ -209,36 +232,35 @@ class DemoContext:
                     record.notes.append(note)
                 time.sleep(0.2)
 
-    def activate(self, attempts: int = 3) -> None:
+    def activate(self, attempts: int = 4) -> None:
         """``activate`` the daemon (inactive -> active), as a user's start-up script
         would: a device that did not answer in time (a loaded bus) is tried again; a
         device that refuses (a servo with a latched overload) is recovered first
-        (``recover``: reboot, settings restored; it needs the fault state)."""
+        (``recover``: reboot, settings restored; it needs the fault state, so the hand
+        is put there with ``emergency_stop``). Up to ``attempts`` rounds."""
         failures: list[str] = []
         for _ in range(attempts):
             try:
+                if self._lifecycle() == "fault":
+                    self.client.call("recover")
                 self.client.call("activate")
                 break
             except ApiError as exc:
-                if exc.code != -32001:
+                if exc.code not in (-32000, -32001):  # not allowed now / device failed
                     raise SequenceFailed(f"activate refused: {exc}") from None
-                failures.append(str(exc))
-                self.progress(f"activate failed ({str(exc)[:100]}); trying again")
-            try:
-                state = self.client.call("status", {"sections": ["lifecycle"]})["lifecycle"]
-                if state["state"] == "fault" or "HardwareError" in failures[-1]:
-                    if state["state"] != "fault":
-                        self.client.call("emergency_stop",
-                                         {"reason": "demo: recover a device that refused "
-                                                    "activation"})
-                    self.client.call("recover")
-            except ApiError as exc:
-                raise SequenceFailed(f"activate failed ({failures[-1]}); recovery failed: "
-                                     f"{exc}") from None
+                failures.append(f"{exc.method}: {exc}")
+                self.progress(f"{exc.method} failed ({str(exc)[:100]}); trying again")
+                if "HardwareError" in str(exc) and self._lifecycle() != "fault":
+                    self.client.call("emergency_stop", {"reason": "demo: recover a device "
+                                                                  "that refused activation"})
         else:
             raise SequenceFailed(f"activate failed {attempts} times; last: {failures[-1]}")
         for failure in failures:
             self.result.notes.append(f"activation failed ({failure}); tried again")
+
+    def _lifecycle(self) -> str:
+        state: str = self.client.call("status", {"sections": ["lifecycle"]})["lifecycle"]["state"]
+        return state
 
     def snap(self, label: str) -> dict[str, Any]:
         """Record the truth now under ``label`` and return it."""

@@ -75,7 +75,7 @@ def ruth(ctx: DemoContext) -> None:
     ctx.run_phase("grasp", "grasp", {}, done_to="holding",
                   fail_to=("releasing", "idle", "stopped"), timeout_s=15.0)
     before = object_pose("ruth", ctx.snap("grasped"))
-    est = ctx.estimates()
+    est = ctx.estimates("palm_x_mm", "palm_y_mm", "palm_phi_rad")
     x0, y0 = float(est["palm_x_mm"]), float(est["palm_y_mm"])
     phi0 = math.degrees(float(est["palm_phi_rad"]))
     target = [round(x0 - 5.0, 3), round(y0, 3), round(phi0 - 5.0, 3)]
