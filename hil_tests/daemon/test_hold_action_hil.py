@@ -7,7 +7,8 @@ degradation (its monitor escalates hold -> safe -> stop while the feedback stays
 stale, and the stale backstop faults the daemon after ``--stale-fault``): found by
 ``handctl demo`` under load, where a late cycle's hold met a late reply. Here the
 servo is muted on purpose, the hold still freezes the servos that answer, the
-daemon stays active and says what happened.
+daemon stays active and says what happened. The same for a safe stop whose policy is
+hold (RUTH's), after one retry.
 """
 
 from __future__ import annotations
@@ -15,25 +16,30 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
-from daemon_rig import IDS, RIG_MODULE, profile_file
+from daemon_rig import IDS, build, load_profile, profile_file
 
 from handctl.daemon.client import DaemonClient
 from handctl.daemon.service import Daemon, DaemonConfig
 from handctl.daemon.telemetry import TelemetrySettings
 from handctl.supervisor.api import Decision, Observation
 
+#: the rig with the hold safe-state policy (RUTH's): its safe stop is a hold
+HOLD_RIG = SimpleNamespace(load_profile=lambda p: {**load_profile(p), "safe_state": "hold"},
+                           build=build)
+
 
 class ActionOnRequest:
-    """``stop`` -> one ``hold`` action on the next step; nothing else."""
+    """``stop`` -> one ``hold`` action on the next step, ``release`` -> one ``safe_stop``."""
 
     def __init__(self, hand: Any) -> None:
         self.pending = "none"
 
     def request(self, method: str, params: Mapping[str, Any]) -> dict[str, Any]:
-        self.pending = "hold" if method == "stop" else "none"
+        self.pending = {"stop": "hold", "release": "safe_stop"}.get(method, "none")
         return {"action": self.pending}
 
     def step(self, obs: Observation) -> Decision:
@@ -57,7 +63,7 @@ def daemon_over_sim(tmp_path: Path):
                           record=TelemetrySettings(None), activate=True,
                           supervisor="daemon_rig:JointSupervisor",  # replaced below
                           stale_fault_s=30.0)  # the backstop is not what this is about
-    daemon = Daemon(config, module=RIG_MODULE, name="rig")  # type: ignore[arg-type]
+    daemon = Daemon(config, module=HOLD_RIG, name="rig")  # type: ignore[arg-type]
     daemon.supervisor_factory = ActionOnRequest
     daemon.start()
     try:
@@ -72,7 +78,9 @@ def _events(client: DaemonClient) -> list[dict[str, Any]]:
 
 
 @pytest.mark.backdoor("dynamixel")
-def test_a_hold_one_servo_does_not_answer_warns_and_holds_the_others(daemon_over_sim):
+@pytest.mark.parametrize("method,action", [("stop", "hold"), ("release", "safe_stop")])
+def test_a_hold_one_servo_does_not_answer_warns_and_holds_the_others(
+        daemon_over_sim, method: str, action: str) -> None:
     _daemon, sim, client = daemon_over_sim
     # servos 1 and 3 on their way to a far goal: the hold must replace it with where
     # they are (the goal written here is the simulator's truth, not through the daemon)
@@ -80,11 +88,12 @@ def test_a_hold_one_servo_does_not_answer_warns_and_holds_the_others(daemon_over
     for i, goal in far.items():
         sim.servos[i].write_item("Goal Position", goal)
     sim.servos[2].muted = True
-    client.call("stop")
+    client.call(method)
     deadline = time.monotonic() + 5.0
     warning = None
     while warning is None and time.monotonic() < deadline:
-        warning = next((e for e in _events(client) if "hold incomplete" in e["message"]), None)
+        warning = next((e for e in _events(client)
+                        if f"{action} incomplete" in e["message"]), None)
         time.sleep(0.05)
     assert warning is not None, _events(client)
     assert "not read" in warning["message"] and "servo 2" in warning["message"]

@@ -319,19 +319,23 @@ class Operations:
         answered = {b: p for b, p in failed.items()
                     if not p.startswith(("dead", f"{action} refused", f"{action} not done"))}
         if answered and action == "safe_stop":
-            # idempotent: one lost reply on a loaded bus gets a second try before a fault
+            # idempotent: one lost reply on a loaded bus gets a second try
             failed = {b: p for b, p in plant.each(fn, action, timeout).items()
                       if p and b in failed}
-        elif answered and len(answered) == len(failed) and action == "hold":
-            # A hold reads the joints it freezes; a joint that did not answer keeps its
-            # last goal. That is the supervisor's staged degradation at work, not a
-            # lifecycle fault: its monitor escalates (hold -> safe -> stop) while the
-            # feedback stays stale, and the stale backstop faults the daemon after
-            # --stale-fault seconds. A dead or hung bus is still a fault at once.
-            loop.event("warning", "hold incomplete (the joints that answered hold, the "
-                       "others keep their last goal): " + "; ".join(
+            answered = {b: p for b, p in failed.items() if b in answered}
+        if answered and len(answered) == len(failed) and action in ("hold", "safe_stop"):
+            # A hold (and a safe stop whose policy is hold) reads the joints it freezes;
+            # a joint that did not answer keeps its last goal. A torque-off safe stop
+            # only writes, so it does not fail this way. That is the supervisor's staged
+            # degradation at work, not a lifecycle fault (which would leave the hand
+            # exactly so, and the daemon waiting for `recover`): the monitor escalates
+            # (hold -> safe -> stop) while the feedback stays stale, and the stale
+            # backstop faults the daemon after --stale-fault seconds. A dead or hung
+            # bus is still a fault at once.
+            loop.event("warning", f"{action} incomplete (the joints that answered hold, "
+                       "the others keep their last goal): " + "; ".join(
                            f"{b}: {p}" for b, p in answered.items()),
-                       throttle="hold-incomplete")
+                       throttle=f"{action}-incomplete")
             return
         problems = [f"{b}: {p}" for b, p in failed.items()]
         if problems:
