@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -177,4 +178,17 @@ def run_program(ctx: DemoContext) -> ProgramResult:
         PROGRAMS[ctx.hand](ctx)
     except SequenceFailed as exc:
         ctx.result.failure = str(exc)
+    for label in ("grasped", "manipulated"):
+        truth = ctx.result.truth.get(label)
+        if truth is not None and object_pose(ctx.hand, truth)["dropped"]:
+            # the world knows what the controller may not: say it plainly
+            dropped: dict[str, Any] = next(
+                (e for e in truth.get("events") or [] if e.get("kind") == "drop"), {})
+            ctx.result.notes.append(
+                f"the simulator's truth says the object was dropped by the end of the "
+                f"{label} phase (world time {dropped.get('t_s', '?')} s) while the "
+                "supervisor went on as if it held it")
+            ctx.result.failure = ctx.result.failure or \
+                f"the object was dropped ({label}; simulator truth)"
+            break
     return ctx.result
