@@ -179,6 +179,54 @@ def test_an_alert_outside_the_shutdown_mask_is_a_warning_with_valid_values(
     dxl.driver.write(servo, "Shutdown", 0x34)
 
 
+@pytest.mark.backdoor("dynamixel")
+def test_an_alert_whose_cause_got_no_reply_is_asked_again_not_torque_off(
+        dxl: DxlRig) -> None:
+    """The alert bit is in the status, but the reply to the Hardware Error Status read is
+    lost (a loaded bus): no verdict, values valid this cycle, asked again next time. It
+    used to be remembered as "unknown: torque off" for good: the joint read NaN while
+    the servo still held, and a hand supervisor rebooted it, dropping its object
+    (found by ``handctl demo`` under load)."""
+    from protocols.dynamixel.packet2 import Instruction
+
+    assert dxl.sim is not None
+    _centre(dxl)
+    servo = dxl.ids[1]
+    dxl.driver.write(servo, "Shutdown", 0x14)   # Overload off the mask (a current grasp)
+    act = DynamixelActuators(dxl.driver, _joints(dxl.ids))
+    act.enable()
+    dxl.sim.servos[servo].inject_hardware_error(0x20)
+    interface = dxl.sim.firmware.interface2
+    handle = interface.handle
+    lost: list[object] = []
+    losing = [True]
+
+    def lose_cause_reads(packet, servos):  # the device side: those replies are lost
+        if losing[0] and packet.instruction == Instruction.READ and packet.id == servo \
+                and packet.params[:2] == bytes((70, 0)):
+            lost.append(packet)
+            return []
+        return handle(packet, servos)
+
+    interface.handle = lose_cause_reads
+    try:
+        sample = act.read(time.monotonic() + 0.1)  # every retry of the cause read lost
+        losing[0] = False
+        assert lost, "the Hardware Error Status read was not made"
+        assert [(f.joint, f.kind) for f in sample.faults] == [(act.joints[1].name, "status")]
+        assert "cause not read" in sample.faults[0].message
+        assert np.isfinite(sample.position).all()
+        sample = act.read(time.monotonic() + 0.1)   # asked again: now it answers
+        assert [(f.joint, f.kind) for f in sample.faults] == [(act.joints[1].name, "status")]
+        assert "overload" in sample.faults[0].message
+        assert "torque stays on" in sample.faults[0].message
+    finally:
+        interface.handle = handle
+    act.recover(act.joints[1].name)
+    dxl.driver.write(servo, "Torque Enable", 0)
+    dxl.driver.write(servo, "Shutdown", 0x34)
+
+
 def test_safe_stop_torque_off_and_hold(dxl: DxlRig) -> None:
     _centre(dxl)
     act = DynamixelActuators(dxl.driver, _joints(dxl.ids), safe_state="torque_off")

@@ -355,6 +355,16 @@ class DynamixelActuators:
         if known is not None:
             return known
         bits = self.bus.hardware_error(servo_id)
+        table = self.bus.tables.get(servo_id)
+        if bits is None and self.bus.protocol == 2 and table is not None and \
+                "Hardware Error Status" in table:
+            # The cause exists but its read got no valid reply (a lost reply on a loaded
+            # bus): that is no answer, so no verdict is remembered, and torque off is not
+            # assumed from it (that would NaN a servo that still holds, and a hand
+            # supervisor would reboot it, dropping what it holds). This status reply's
+            # values are real; the cause is asked again with the next alert.
+            return (True, "hardware alert, its cause not read (no reply to Hardware Error "
+                          "Status): asked again")
         causes = ", ".join(describe_bits(bits, HARDWARE_ERROR_NAMES)) if bits else "unknown"
         mask = self._shutdown.get(servo_id)
         if bits and mask is not None and not bits & mask:
