@@ -12,7 +12,10 @@ The demo always runs its own simulator (it reads the ground truth through the
 backdoor), so these tests are skipped when the hand's bus kind is real hardware. The
 wall-time bound (90 s against the demo's stated one minute) is generous because the
 2-core CI machine is shared; the demo's own phase timeouts are what make it fail on a
-stalled hand.
+stalled hand. On a machine so loaded that the simulator process is not scheduled for
+a quarter of a second, the supervisor's stale-feedback rule (safe state after 0.25 s)
+ends the run and the test fails with that reason: that is the hand's safety rule at
+work, reported, not hidden here.
 """
 
 from __future__ import annotations
