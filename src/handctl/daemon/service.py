@@ -63,8 +63,6 @@ class DaemonConfig:
     client_buffer_bytes: int = 256 * 1024
     #: overrides of :class:`LoopSettings` fields (tests, benchmarks)
     loop: dict[str, Any] = field(default_factory=dict)
-    #: the zenoh fleet bridge (``handctl.fleet.bridge.ZenohSpec``), or None
-    zenoh: Any = None
 
 
 def hand_name(profile: Path) -> str:
@@ -164,7 +162,6 @@ class Daemon:
         self.server: ApiServer | None = None
         self.telemetry: Telemetry | None = None
         self.dispatcher: Dispatcher | None = None
-        self.bridge: Any = None
         self._first_hand: Hand | None = None
         self.stopped = threading.Event()
         self._stop_requested = threading.Event()
@@ -208,11 +205,6 @@ class Daemon:
                                     high_water=cfg.client_buffer_bytes)
             self.dispatcher.providers["api"] = self.server.as_dict
             self.server.start()
-            if cfg.zenoh is not None:
-                from handctl.fleet.bridge import start_bridge
-
-                self.bridge = start_bridge(cfg.zenoh, self.dispatcher, self.loop.board,
-                                           self.name, rate)
         except BaseException:
             self._teardown("start-up failed")
             raise
@@ -220,20 +212,22 @@ class Daemon:
             try:
                 self.dispatcher.call("activate")
             except RpcError as exc:
-                # the same refusal the API would give, as one line for the command line
+                # a device that refuses activation (a servo with a latched alert) is a
+                # device failure with its facts, one line for `handctl daemon`, not a
+                # traceback of the API's error type
                 self._teardown("activation failed")
-                raise HandctlError(f"activation failed: {exc.message}") from exc
+                problems = "; ".join(str(p) for p in (exc.data or {}).get("problems", []))
+                raise HandctlError(f"--activate: {exc.message}"
+                                   + (f" ({problems})" if problems and problems not in
+                                      exc.message else "")) from None
             except Exception:
                 self._teardown("activation failed")
                 raise
         state = self.loop.lifecycle.state.value
         self.notifier.ready(f"{self.name}: {state}, API on {cfg.socket}")
-        ready = {"socket": str(cfg.socket), "hand": self.name, "state": state,
-                 "rate_hz": rate, "recording": str(self.telemetry.path)
-                 if self.telemetry.path else None}
-        if self.bridge is not None:
-            ready["zenoh"] = self.bridge.as_dict()["key"]
-        return ready
+        return {"socket": str(cfg.socket), "hand": self.name, "state": state,
+                "rate_hz": rate, "recording": str(self.telemetry.path)
+                if self.telemetry.path else None}
 
     def _first_cycle(self, timeout_s: float) -> None:
         """Wait until the loop published a cycle with state (so ``status`` has joints)."""
@@ -269,8 +263,6 @@ class Daemon:
         if self._torn_down:
             return
         self._torn_down = True
-        if self.bridge is not None:  # first: no network request during the shutdown
-            self.bridge.close()
         loop = self.loop
         if loop is not None and loop.alive:
             if loop.lifecycle.state is not State.FINALIZED:
