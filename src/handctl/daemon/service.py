@@ -63,6 +63,8 @@ class DaemonConfig:
     client_buffer_bytes: int = 256 * 1024
     #: overrides of :class:`LoopSettings` fields (tests, benchmarks)
     loop: dict[str, Any] = field(default_factory=dict)
+    #: the zenoh fleet bridge (``handctl.fleet.bridge.ZenohSpec``), or None
+    zenoh: Any = None
 
 
 def hand_name(profile: Path) -> str:
@@ -162,6 +164,7 @@ class Daemon:
         self.server: ApiServer | None = None
         self.telemetry: Telemetry | None = None
         self.dispatcher: Dispatcher | None = None
+        self.bridge: Any = None
         self._first_hand: Hand | None = None
         self.stopped = threading.Event()
         self._stop_requested = threading.Event()
@@ -205,6 +208,11 @@ class Daemon:
                                     high_water=cfg.client_buffer_bytes)
             self.dispatcher.providers["api"] = self.server.as_dict
             self.server.start()
+            if cfg.zenoh is not None:
+                from handctl.fleet.bridge import start_bridge
+
+                self.bridge = start_bridge(cfg.zenoh, self.dispatcher, self.loop.board,
+                                           self.name, rate)
         except BaseException:
             self._teardown("start-up failed")
             raise
@@ -225,9 +233,12 @@ class Daemon:
                 raise
         state = self.loop.lifecycle.state.value
         self.notifier.ready(f"{self.name}: {state}, API on {cfg.socket}")
-        return {"socket": str(cfg.socket), "hand": self.name, "state": state,
-                "rate_hz": rate, "recording": str(self.telemetry.path)
-                if self.telemetry.path else None}
+        ready = {"socket": str(cfg.socket), "hand": self.name, "state": state,
+                 "rate_hz": rate, "recording": str(self.telemetry.path)
+                 if self.telemetry.path else None}
+        if self.bridge is not None:
+            ready["zenoh"] = self.bridge.as_dict()["key"]
+        return ready
 
     def _first_cycle(self, timeout_s: float) -> None:
         """Wait until the loop published a cycle with state (so ``status`` has joints)."""
@@ -263,6 +274,8 @@ class Daemon:
         if self._torn_down:
             return
         self._torn_down = True
+        if self.bridge is not None:  # first: no network request during the shutdown
+            self.bridge.close()
         loop = self.loop
         if loop is not None and loop.alive:
             if loop.lifecycle.state is not State.FINALIZED:
