@@ -311,6 +311,10 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
             return
         path = self.move.plan.path_rad
         here = np.array([self.value(j, "position") for j in PALM])
+        if not np.isfinite(here).all():
+            # this cycle's read missed the palm: keep the waypoint (argmin over NaN is 0,
+            # which sent the palm back to the path's start on every such resume)
+            return
         self.path_index = int(np.argmin(np.max(np.abs(path - here), axis=1)))
 
     @property

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from handctl.actuator import Fault, Joint, Setpoint
@@ -454,3 +455,30 @@ def test_palm_not_read_in_the_contact_cycle_checks_on_the_held_palm(rig):
     assert sup.state == "holding", sup.status()
     assert sup.grasp is not None and math.isfinite(sup.grasp.radius_mm)
     assert not [e for e in feed.events() if e.kind == "fault"]
+
+
+def test_a_resume_whose_read_missed_the_palm_keeps_the_waypoint(rig):
+    """Found by the demo under load: the manipulation resumed after a hold on a cycle
+    whose read did not reach the palm, and argmin over NaN sent it back to the start."""
+    sup, feed, plant = rig
+    to_holding(sup, feed, plant)
+    x, y, phi = MODEL.pose(START["palm_left"], START["palm_right"])
+    sup.request("move_to", {"pose": [x - 6.0, y + 4.0, math.degrees(phi)]})
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "manipulating"
+             and sup.path_index >= 10)
+    assert sup.path_index >= 10
+    paused_at = sup.path_index
+    feed.frozen = {"palm_left"}
+    feed.run(sup, 40, until=lambda: sup.top == "fault_hold")
+    assert sup.top == "fault_hold"
+    feed.frozen = set()
+    kept = feed.position[:2].copy()
+    feed.position[:2] = np.nan            # this cycle's read did not reach the palm
+    d = feed.run(sup, 100, until=lambda: sup.top == "active")
+    assert sup.state == "manipulating"
+    assert sup.path_index >= paused_at - 1
+    start = sup.move.plan.path_rad[0]
+    assert d.setpoints["palm_right"].position != pytest.approx(start[1], abs=1e-6)
+    feed.position[:2] = kept
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "holding")
+    assert sup.state == "holding"
