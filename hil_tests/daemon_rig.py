@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, Literal
@@ -258,3 +258,17 @@ def build_srrs(profile: Mapping[str, Any], endpoints: Mapping[str, str] | None =
 
 
 SRRS_MODULE = SimpleNamespace(load_profile=load_srrs, build=build_srrs)
+
+
+def wait_for(cond: Callable[[], Any], timeout_s: float = 10.0,
+             what: str = "condition") -> Any:
+    """Poll ``cond`` every 10 ms until it returns something true (returned), else fail
+    naming ``what``. The HIL tests' one wait: generous bounds, because the suite loads
+    the machine and these tests are about behaviour, not timing."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = cond()
+        if value:
+            return value
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")

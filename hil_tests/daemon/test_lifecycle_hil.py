@@ -6,17 +6,9 @@ from __future__ import annotations
 import time
 
 import pytest
+from daemon_rig import wait_for
 
 from handctl.daemon.client import ApiError
-
-
-def wait_for(cond, timeout_s: float = 5.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if cond():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.mark.backdoor("dynamixel")

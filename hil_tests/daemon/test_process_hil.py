@@ -14,20 +14,11 @@ import time
 from pathlib import Path
 
 import pytest
+from daemon_rig import wait_for
 
 from handctl.daemon.client import ApiError
 from handctl.daemon.telemetry import messages, read_recording
 from handctl.simlaunch import SimulatorProcess
-
-
-def wait_for(cond, timeout_s: float = 10.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = cond()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def test_sigterm_safe_state_clean_exit(make_daemon_process) -> None:

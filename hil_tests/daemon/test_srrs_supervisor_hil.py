@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from daemon_rig import SRRS_MODULE, SRRS_PROFILE
+from daemon_rig import SRRS_MODULE, SRRS_PROFILE, wait_for
 
 from handctl.backdoor import SimulatorBackdoor
 from handctl.daemon.client import ApiError, DaemonClient
@@ -40,15 +40,6 @@ def edit_toml_copy(src: Path, dst: Path, limit_deg: float) -> None:
         joint["upper_deg"] = limit_deg
     dst.write_text(tomlkit.dumps(doc))
 
-
-def wait_for(cond, timeout_s: float = 10.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = cond()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.fixture

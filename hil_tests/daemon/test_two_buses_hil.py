@@ -7,11 +7,10 @@ read and reported."""
 from __future__ import annotations
 
 import contextlib
-import time
 from pathlib import Path
 
 import pytest
-from daemon_rig import CAN_JOINTS, TWO_BUS_MODULE, profile_file
+from daemon_rig import CAN_JOINTS, TWO_BUS_MODULE, profile_file, wait_for
 
 from handctl.backdoor import SimulatorBackdoor
 from handctl.daemon.client import ApiError, DaemonClient
@@ -21,15 +20,6 @@ from handctl.simlaunch import SimulatorProcess
 
 pytestmark = [pytest.mark.backdoor("dynamixel"), pytest.mark.backdoor("can")]
 
-
-def wait_for(cond, timeout_s: float = 10.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = cond()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.fixture
