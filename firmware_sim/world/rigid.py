@@ -32,6 +32,14 @@ class RigidBody:
         self.quat = [1.0, 0.0, 0.0, 0.0]
         self.omega = [0.0, 0.0, 0.0]
         self.hold_pos = tuple(pos)
+        #: orientation the support holds (w, x, y, z): the start pose unless :meth:`hold_here`
+        self.hold_quat = (1.0, 0.0, 0.0, 0.0)
+
+    def hold_here(self) -> None:
+        """Make the present pose the one :meth:`support_wrench` holds (an operator taking
+        the object where it is)."""
+        self.hold_pos = tuple(self.pos)
+        self.hold_quat = (self.quat[0], self.quat[1], self.quat[2], self.quat[3])
 
     def rotation(self) -> Mat:
         """Orientation as a rotation matrix (rows): body -> hand."""
@@ -43,6 +51,23 @@ class RigidBody:
     def rotation_vector(self) -> tuple[float, float, float]:
         """Orientation as a rotation vector (axis × angle, rad) from the start."""
         w, x, y, z = self.quat
+        if w < 0.0:
+            w, x, y, z = -w, -x, -y, -z
+        s = sqrt(x * x + y * y + z * z)
+        if s < 1e-15:
+            return (2.0 * x, 2.0 * y, 2.0 * z)
+        angle = 2.0 * math.atan2(s, w)
+        return (x / s * angle, y / s * angle, z / s * angle)
+
+    def _rotation_vector_from_hold(self) -> tuple[float, float, float]:
+        """Rotation vector (hand frame) from the held orientation to the present one."""
+        w1, x1, y1, z1 = self.quat
+        w0, x0, y0, z0 = self.hold_quat
+        # q = q1 * conj(q0): the rotation that takes the held pose to the present one
+        w = w1 * w0 + x1 * x0 + y1 * y0 + z1 * z0
+        x = -w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0
+        y = -w1 * y0 + x1 * z0 + y1 * w0 - z1 * x0
+        z = -w1 * z0 - x1 * y0 + y1 * x0 + z1 * w0
         if w < 0.0:
             w, x, y, z = -w, -x, -y, -z
         s = sqrt(x * x + y * y + z * z)
@@ -69,7 +94,8 @@ class RigidBody:
         fz = -k_n_per_m * (oz - hz) - c * vz
         kw = k_n_per_m / m
         cw = 2.0 * sqrt(kw)
-        rv = self.rotation_vector()
+        rv = self.rotation_vector() if self.hold_quat == (1.0, 0.0, 0.0, 0.0) else \
+            self._rotation_vector_from_hold()
         wx, wy, wz = self.omega
         ix, iy, iz = self.inertia
         # body frame, where the inertia is diagonal

@@ -91,6 +91,9 @@ class SrrsWorld:
         self._still_s = 0.0
         self._free_s = 0.0
         self._let_go_t: float | None = None
+        #: a caught object (:meth:`catch`): "opening" until every fingertip has let go,
+        #: "closing" until all three press again (then it is let go at once), "" otherwise
+        self._regrasp = ""
         self._last_key: tuple[float, ...] | None = None
         self._was = [(False, False)] * 3
         self._substeps = 1
@@ -146,6 +149,26 @@ class SrrsWorld:
             self._let_go_t = self.t_s
             self.events.record("let_go", self.t_s,
                                normal_n=[round(c.normal_n, 4) for c in self.pads])
+
+    @locked
+    def catch(self) -> str:
+        """The operator takes the object where it is now (the support of the seed's
+        light-bulb task: the bulb's socket holds it while the hand opens and regrasps, a
+        release-regrasp-rotate cycle; without it an opened hand drops the object). It is
+        let go again once the fingers have opened (every fingertip below ``lift_force_n``)
+        and all three press on it again: at once, not after the start's ``lift_after_s``
+        of stillness, because the hand turns it on as soon as its grasp is checked.
+        Returns the phase (``placed`` if taken; an object already placed or dropped is
+        left as it is)."""
+        if self.phase == "released" and self.rigid is not None:
+            self.rigid.hold_here()
+            self.phase = "placed"
+            self._let_go_t = None
+            self._still_s = self._free_s = 0.0
+            self._regrasp = "opening"
+            self.events.record("caught", self.t_s,
+                               centre_m=[round(v, 5) for v in self.rigid.pos])
+        return self.phase
 
     # -- stepping ----------------------------------------------------------------------------
     @locked
@@ -296,7 +319,13 @@ class SrrsWorld:
                     self.events.record("slip", t, finger=i + 1, normal_n=round(pad.normal_n, 4),
                                        tangential_n=round(pad.tangential_n, 4))
                 self._was[i] = state
-        if self.phase == "placed" and self.auto_let_go:
+        pressing = [pad.active and pad.normal_n >= p.lift_force_n for pad in self.pads]
+        if self._regrasp == "opening" and not any(pressing):
+            self._regrasp = "closing"  # the fingers have opened: the next grasp takes it
+        elif self._regrasp == "closing" and all(pressing):
+            self._regrasp = ""
+            self.let_go()  # the fingers grip it again: the socket lets them turn it
+        if self.phase == "placed" and self.auto_let_go and not self._regrasp:
             # the operator lets go of an object the fingers close on, not of one that has
             # pushed a finger back against its open stop (it rests on the fingertips)
             open_stop = p.theta1_limits_rad[0] + 0.02
@@ -342,8 +371,16 @@ class SrrsWorld:
 
     # -- truth -------------------------------------------------------------------------------
     def backdoor_ops(self) -> dict[str, Any]:
-        """Backdoor operations: ``truth`` and ``release`` (see :func:`.base.backdoor_ops`)."""
-        return base.backdoor_ops(self, self.let_go)
+        """Backdoor operations: ``truth``, ``release`` (see :func:`.base.backdoor_ops`) and
+        ``catch`` (:meth:`catch`)."""
+        ops = base.backdoor_ops(self, self.let_go)
+
+        def catch(_request: dict[str, Any]) -> dict[str, Any]:
+            """The operator takes the object where it is (until the hand has regrasped it)."""
+            return {"phase": self.catch(), "t_s": self.t_s}
+
+        ops["catch"] = catch
+        return ops
 
     @locked
     def truth(self) -> dict[str, Any]:

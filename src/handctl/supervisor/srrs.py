@@ -73,6 +73,9 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         self.step_index = 0
         self.offset_rad = np.zeros(3)
         self.segment_complete = False
+        #: when this segment's last IK step was first commanded, s (None: not yet)
+        self.last_step_s: float | None = None
+        self.settle_ref = np.zeros(3)
         self.rotated_rad = 0.0
         self.orientation = np.eye(3)
 
@@ -185,15 +188,19 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         p = self.params
         pos = self._positions()
         cur = np.array([self.value(f, "effort") for f in FINGERS])
+        measured = np.isfinite(pos) & np.isfinite(cur)
         for i, f in enumerate(FINGERS):
-            if not self.in_contact[i] and self.stalls[i].update(
+            if measured[i] and not self.in_contact[i] and self.stalls[i].update(
                     self.t_s, pos[i], cur[i], p.contact_current_a, p.stall_tolerance_rad,
                     p.contact_dwell_s):
                 self.in_contact[i] = True
                 self.setpoint[f] = float(pos[i])  # stop this finger's ramp at its contact
-        return all(self.in_contact), {"contact": list(self.in_contact),
-                                      "current_a": cur.tolist(), "position_rad": pos.tolist(),
-                                      "threshold_a": p.contact_current_a}
+        # a read that missed a finger (a timeout) cannot give the contact angles the check
+        # is built from: the closing ends on a cycle that measured all three
+        return all(self.in_contact) and bool(measured.all()), {
+            "contact": list(self.in_contact), "measured": measured.tolist(),
+            "current_a": cur.tolist(), "position_rad": pos.tolist(),
+            "threshold_a": p.contact_current_a}
 
     @guard
     def closed_empty(self) -> tuple[bool, dict[str, Any]]:
@@ -261,6 +268,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
     def enter_rotating(self) -> None:
         self.slip_watch.reset()
         self.step_index, self.segment_complete = 0, False
+        self.last_step_s = None
         t, held = self.task, self.held
         if t is None or held is None or self.cycle_index >= t.cycles:
             return
@@ -282,6 +290,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         path = self.task.paths[self.cycle_index] + self.offset_rad
         here = self.model.theta(self._positions())
         self.step_index = int(np.argmin(np.max(np.abs(path - here), axis=1)))
+        self.last_step_s = None
 
     @property
     def rotate_timeout_s(self) -> float:
@@ -303,22 +312,50 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         while self.step_index < due and float(np.max(np.abs(
                 path[self.step_index + 1] - here))) <= p.max_lead_rad:
             self.step_index += 1
-        # the goal presses squeeze_rad beyond the IK contact, as while holding (mode 5)
+        # the goal presses only rotate_squeeze_rad beyond the IK contact: position control
+        # (a saturated squeeze would leave the orientation to the torque balance)
         contact = self.model.positions(path[self.step_index])
-        at_end = (self.step_index == len(path) - 1 and float(np.max(np.abs(
-            path[-1] - here))) <= p.reach_tolerance_rad)
+        at_end = self._segment_settled(path, here)
+        goal = self._squeeze_goal(contact, p.rotate_squeeze_rad)
         if at_end and self.held is not None:
             self.segment_complete = True
             self.rotated_rad += t.segments[self.cycle_index]
             self.cycle_index += 1
             self.held.contact_rad = contact.copy()
-            self.held.goal_rad = self._squeeze_goal(contact)
-        return self._fingers(self._squeeze_goal(contact), self.current_a)
+            # the rotated object is held where the IK put it (the torque-mode squeeze
+            # would let the three equal torques turn it back)
+            self.held.goal_rad = goal
+        return self._fingers(goal, max(self.current_a, p.rotate_current_a))
 
-    def _squeeze_goal(self, contact: np.ndarray) -> np.ndarray:
-        """Goals ``squeeze_rad`` beyond the contacts, within the joint limits."""
+    def _segment_settled(self, path: np.ndarray, here: np.ndarray) -> bool:
+        """The segment's last IK step has been commanded, the fingers have stayed within
+        ``stall_tolerance_rad`` for ``rotate_settle_s``, and each is within
+        ``reach_tolerance_rad`` of the path's end or short of it by at most
+        ``rotate_lag_fraction`` of its travel (open loop: the pads' compliance keeps the
+        measured angles a few hundredths of a radian off the IK path)."""
+        p = self.params
+        if self.step_index < len(path) - 1:
+            return False
+        if self.last_step_s is None or float(np.max(np.abs(here - self.settle_ref))) > \
+                p.stall_tolerance_rad:
+            self.last_step_s, self.settle_ref = self.t_s, here.copy()
+            return False
+        if self.t_s - self.last_step_s < p.rotate_settle_s:
+            return False
+        # still, and near the path's end: within the tolerance or a fraction of each
+        # finger's travel (a finger that did not follow its path is the phase timeout)
+        gap = np.abs(path[-1] - here)
+        travel = np.abs(path[-1] - path[0])
+        return bool(np.all((gap <= p.reach_tolerance_rad)
+                           | (gap <= p.rotate_lag_fraction * travel)))
+
+    def _squeeze_goal(self, contact: np.ndarray, squeeze_rad: float | None = None
+                      ) -> np.ndarray:
+        """Goals ``squeeze_rad`` (default the holding squeeze) beyond the contacts, within
+        the joint limits."""
         hi = np.array([self.joint[f].upper for f in FINGERS])
-        return np.asarray(np.minimum(contact + self.params.squeeze_rad, hi))
+        extra = self.params.squeeze_rad if squeeze_rad is None else squeeze_rad
+        return np.asarray(np.minimum(contact + extra, hi))
 
     @guard
     def segment_done_more_left(self) -> tuple[bool, dict[str, Any]]:

@@ -38,8 +38,19 @@ class SrrsParams:
     contact_dwell_s: float = 0.08
     #: Goal Current while holding and rotating (the grasp torque τ_g = k_t · I)
     grasp_current_a: float = 0.4
-    #: the holding goal of each finger lies this far beyond its contact
+    #: the holding goal of each finger lies this far beyond its contact (torque mode: the
+    #: goal error saturates at the Goal Current, so the grasp torque is k_t * I)
     squeeze_rad: float = 0.15
+    #: while rotating (and holding a rotated object) the goals lie only this far beyond the
+    #: IK contacts: in the position controller's linear region (1.5 deg ~ 0.29 A at the
+    #: default Position P Gain, below ``grasp_current_a``) the fingers follow the IK path;
+    #: with every finger saturated at the Goal Current the goals would not set the
+    #: object's orientation at all (docs/world_srrs.md uses the same 1.5 deg offset)
+    rotate_squeeze_rad: float = math.radians(1.5)
+    #: Goal Current while rotating: a limit above what the position controller asks for,
+    #: so a finger that has to push the object along is not stopped by its current limit
+    #: while the others resist in position control (docs/world_srrs.md: 0.8 A)
+    rotate_current_a: float = 0.8
     #: a finger's current below this while holding is a lost contact
     contact_lost_current_a: float = 0.08
     #: how long a lost contact must last to be a slip
@@ -67,6 +78,16 @@ class SrrsParams:
     close_timeout_s: float = 6.0
     check_timeout_s: float = 1.0
     release_timeout_s: float = 5.0
+    #: a rotation segment ends once its last IK step is commanded and the fingers have
+    #: been still (within ``stall_tolerance_rad``) this long: the whole path of a 10 deg
+    #: turn can be a few degrees of motor angle, and the pads' compliance keeps the
+    #: measured angles off the IK path by about ``reach_tolerance_rad``, so reaching the
+    #: path's end cannot be judged by that tolerance
+    rotate_settle_s: float = 0.25
+    #: ... and each finger is within ``reach_tolerance_rad`` of the path's end or short of
+    #: it by at most this fraction of its travel (the pads' compression: 0.041 rad of a
+    #: 0.33 rad travel measured for a 20 deg turn about x in the simulated world)
+    rotate_lag_fraction: float = 0.25
     #: rotating may take the segment's duration plus this
     rotate_margin_s: float = 2.0
 

@@ -31,6 +31,18 @@ CENTRE, RADIUS = np.array([0.0, 0.0, 0.075]), 0.03
 FAULT_TOP = ("disabled", "fault_hold", "safe", "recovering", "stopped")
 
 
+def held_squeeze(sup) -> float:
+    """How far the rigid object keeps each finger short of its goal: the squeeze the 3-RRS
+    supervisor puts on it (the smaller rotation squeeze while rotating and while holding
+    an object it has rotated, the holding squeeze otherwise)."""
+    p = sup.params
+    held = sup.held
+    if sup.state == "rotating" or (held is not None and np.allclose(
+            held.goal_rad - held.contact_rad, p.rotate_squeeze_rad)):
+        return p.rotate_squeeze_rad
+    return p.squeeze_rad
+
+
 class Rig:
     """A supervisor, its observation stream and an ideal-servo plant for one hand."""
 
@@ -56,7 +68,7 @@ class Rig:
             if s.state == "closing":
                 blocked = dict.fromkeys(f.names, 0.0)
             elif s.state in ("checking", "holding", "rotating"):
-                blocked = {j: sp.position - s.params.squeeze_rad for j, sp in d.setpoints.items()}
+                blocked = {j: sp.position - held_squeeze(s) for j, sp in d.setpoints.items()}
             else:
                 blocked = None
             self.follow(f, d, blocked=blocked, free_effort=0.02)

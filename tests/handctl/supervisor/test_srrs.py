@@ -17,6 +17,18 @@ from handctl.supervisor.srrs_chart import FINGERS, SrrsParams
 MODEL = SrrsModel()
 
 
+def held_squeeze(sup) -> float:
+    """How far the rigid object keeps each finger short of its goal: the squeeze the 3-RRS
+    supervisor puts on it (the smaller rotation squeeze while rotating and while holding
+    an object it has rotated, the holding squeeze otherwise)."""
+    p = sup.params
+    held = sup.held
+    if sup.state == "rotating" or (held is not None and np.allclose(
+            held.goal_rad - held.contact_rad, p.rotate_squeeze_rad)):
+        return p.rotate_squeeze_rad
+    return p.squeeze_rad
+
+
 @pytest.fixture
 def rig(feed_class, follow_fn):
     hand = offline_hand("srrs", MODEL)
@@ -31,7 +43,7 @@ def rig(feed_class, follow_fn):
         if sup.state == "closing":
             blocked = contact
         elif sup.state in ("checking", "holding", "rotating"):
-            blocked = {f: sp.position - sup.params.squeeze_rad for f, sp in d.setpoints.items()}
+            blocked = {f: sp.position - held_squeeze(sup) for f, sp in d.setpoints.items()}
         else:
             blocked = None
         follow_fn(feed, d, blocked=blocked, free_effort=0.02)
@@ -167,3 +179,29 @@ def test_an_object_too_heavy_for_the_grasp_torque_is_rejected(rig):
     feed.run(sup, 2000, plant, until=lambda: sup.state == "releasing")
     assert ("checking", "releasing") in edges(feed)
     assert "friction_cone FAILED" in sup.outcome and "min_margin_n" in sup.outcome
+
+
+def test_a_read_that_misses_a_finger_does_not_end_the_closing(rig):
+    """Was: a timed-out read of one finger (NaN) in the cycle the last contact was
+    confirmed went into the grasp estimate; the supervisor raised and latched the safe
+    state ("supervisor error ... restart the daemon")."""
+    sup, feed, plant, contact = rig
+    contact["finger1"] = -0.1            # finger 1 touches first
+    missed = feed.i("finger1")
+
+    def plant_missing(d):
+        plant(d)
+        if sup.in_contact[0]:            # from then on finger 1's reads fail
+            feed.position[missed] = np.nan
+            feed.effort[missed] = np.nan
+
+    feed.step(sup, plant)
+    sup.request("grasp", {"object_mass_kg": 0.1})
+    feed.run(sup, 3000, plant_missing, until=lambda: (sup.in_contact[1] and sup.in_contact[2])
+             or sup.state not in ("idle", "preshape", "closing"))
+    feed.run(sup, 100, plant_missing)
+    assert sup.state == "closing", sup.status()["status"]
+    assert all(sup.in_contact) and "error" not in sup.status()["status"]
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "holding")   # the reads come back
+    assert sup.state == "holding", sup.status()["status"]
+    assert np.all(np.isfinite(sup.held.contact_rad))

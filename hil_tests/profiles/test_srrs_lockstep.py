@@ -1,0 +1,129 @@
+"""The 3-RRS sequence against the simulated world in lock-step (deterministic): the rotation
+reaches the object, the release-regrasp-rotate cycle keeps it, and the world's socket op.
+
+Lock-step (:mod:`lockstep`): the real ``SrrsHand`` over the pty, the real
+``SrrsSupervisor``, the world on a stepped clock. Ground truth: simulator only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from lockstep import Lockstep
+from scipy.spatial.transform import Rotation
+
+from handctl.kinematics.srrs import rotation_matrix
+
+pytestmark = pytest.mark.backdoor("dynamixel")
+
+#: the object's rotation after a 10° rotate about x is within this of the command (measured
+#: 3.7°: the open-loop IK turns it 8.0° about an axis 20° off x, the pads' compliance)
+ROTATION_TOLERANCE_DEG = 5.0
+
+
+@pytest.fixture
+def srrs() -> Iterator[Lockstep]:
+    rig = Lockstep("srrs")
+    try:
+        yield rig
+    finally:
+        rig.close()
+
+
+def _held(rig: Lockstep) -> np.ndarray:
+    """Grasp; wait until the operator has let go (only the fingers hold it); its rotation."""
+    rig.step()
+    rig.step()
+    rig.supervisor.request("grasp", {})
+    rig.run_until(lambda: rig.state() == "holding", 10.0)
+    rig.run_until(lambda: rig.truth()["object"]["phase"] == "released", 3.0)
+    return np.array(rig.truth()["object"]["rotation"])
+
+
+def _turned(rig: Lockstep, r0: np.ndarray) -> np.ndarray:
+    """Rotation vector (rad, hand frame) of the object since ``r0``."""
+    return np.asarray(Rotation.from_matrix(np.array(rig.truth()["object"]["rotation"]) @ r0.T)
+                      .as_rotvec())
+
+
+def test_a_rotation_about_x_turns_the_held_object_as_commanded(srrs: Lockstep) -> None:
+    """Was: the rotation's goals kept the torque-mode squeeze (every finger saturated at its
+    Goal Current), so they did not set the orientation; the object turned off and dropped."""
+    r0 = _held(srrs)
+    reply = srrs.supervisor.request("rotate", {"axis": [1, 0, 0], "angle_deg": 10.0})
+    assert reply["cycles"] == 1
+    srrs.step()
+    srrs.run_until(lambda: srrs.state() != "rotating", 5.0)
+    for _ in range(200):  # 1 s of holding: the rotated object stays where the IK put it
+        srrs.step()
+    assert srrs.state() == "holding", srrs.supervisor.status()["status"]
+    truth = srrs.truth()
+    assert truth["object"]["phase"] == "released" and len(truth["contacts"]) == 3
+    commanded = rotation_matrix(np.array([1.0, 0.0, 0.0]), math.radians(10.0))
+    turned = Rotation.from_rotvec(_turned(srrs, r0)).as_matrix()
+    error = math.degrees(np.linalg.norm(Rotation.from_matrix(turned @ commanded.T).as_rotvec()))
+    assert error < ROTATION_TOLERANCE_DEG
+    assert "rotated 10.0° in 1 cycle(s), open loop" in srrs.supervisor.outcome
+
+
+def test_a_large_rotation_runs_release_regrasp_cycles_and_keeps_the_object(
+        srrs: Lockstep) -> None:
+    """The light-bulb task: 15° about z in cycles of 5°; the socket (backdoor ``catch``)
+    holds the object while the hand reopens. Every cycle is release -> regrasp -> check ->
+    rotate; the object is never dropped, and the rotation ends either complete or with the
+    report of a regrasp that landed off the plan: the open-loop IK turns the object only
+    about a third of the command about z in this world and partly about other axes, so
+    the regrasp lands 0.11-0.12 rad from the planned angles after one or two cycles
+    (regrasp_tolerance_rad 0.05); the supervisor reports it and keeps holding."""
+    r0 = _held(srrs)
+    reply = srrs.supervisor.request("rotate", {"axis": [0, 0, 1], "angle_deg": 15.0,
+                                               "max_cycle_deg": 5.0})
+    assert reply["cycles"] == 3
+    srrs.step()
+    seen: list[str] = []
+    end = srrs.t_s + 20.0
+    while srrs.t_s < end:
+        srrs.step()
+        state = srrs.state()
+        if not seen or seen[-1] != state:
+            seen.append(state)
+            if state == "regrasp_opening":
+                assert srrs.sim.backdoor.call("world.catch")["phase"] == "placed"
+        if state == "holding" and srrs.supervisor.task is None:
+            break
+        assert srrs.truth()["object"]["phase"] != "dropped", seen
+    assert srrs.state() == "holding", (seen, srrs.supervisor.status()["status"])
+    cycle = ["rotating", "regrasp_opening", "closing", "checking"]
+    assert any(seen[i:i + 4] == cycle for i in range(len(seen))), seen
+    truth = srrs.truth()
+    assert truth["object"]["phase"] == "released" and len(truth["contacts"]) == 3
+    outcome = srrs.supervisor.outcome
+    assert "rotated 15.0° in 3 cycle(s)" in outcome or (
+        "rotation stopped after" in outcome and "the regrasp landed" in outcome), outcome
+    assert np.linalg.norm(_turned(srrs, r0)) > math.radians(3.0)  # it did turn
+
+
+def test_without_the_socket_an_opened_hand_drops_the_object(srrs: Lockstep) -> None:
+    _held(srrs)
+    srrs.supervisor.request("release", {})
+    srrs.run_until(lambda: srrs.truth()["object"]["phase"] == "dropped", 3.0)
+
+
+def test_the_socket_holds_the_object_while_the_hand_opens_and_gives_it_back(
+        srrs: Lockstep) -> None:
+    _held(srrs)
+    centre = np.array(srrs.truth()["object"]["centre_m"])
+    assert srrs.sim.backdoor.call("world.catch")["phase"] == "placed"
+    srrs.supervisor.request("release", {})
+    srrs.run_until(lambda: srrs.state() == "idle", 5.0)
+    for _ in range(100):
+        srrs.step()
+    truth = srrs.truth()
+    assert truth["object"]["phase"] == "placed" and not truth["contacts"]
+    assert np.linalg.norm(np.array(truth["object"]["centre_m"]) - centre) < 1e-3
+    srrs.supervisor.request("grasp", {})
+    srrs.run_until(lambda: srrs.truth()["object"]["phase"] == "released", 10.0)
+    assert len(srrs.truth()["contacts"]) == 3
