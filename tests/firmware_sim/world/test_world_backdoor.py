@@ -18,7 +18,9 @@ def test_truth_and_release_over_the_backdoor(make) -> None:
     world = make()
     door = Backdoor()
     door.extend(world.backdoor_ops(), prefix="world")
-    assert door.names == ["world.release", "world.truth"]
+    # the 3-RRS world also has the light bulb's socket (catch: hold the object for a regrasp)
+    extra = ["world.catch"] if make is SrrsWorld else []
+    assert door.names == [*extra, "world.release", "world.truth"]
     reply = door.handle({"op": "world.truth"})
     assert reply["ok"]
     truth = json.loads(json.dumps(reply["truth"]))  # JSON all the way
