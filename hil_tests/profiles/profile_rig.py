@@ -1,0 +1,223 @@
+"""One hand (a profile) end to end: the simulated hand and ``handctl daemon`` as processes.
+
+:class:`ProfileRig` is what the per-profile HIL tests drive: the simulator
+(``python -m firmware_sim hand --profile configs/P.toml``) and the daemon
+(``handctl daemon --profile ... --endpoints READY --activate --record DIR``),
+both started through :mod:`handctl.demo.session` exactly as a user starts
+them, a client on the daemon's socket, and the simulator's backdoor for the
+ground truth and for injecting faults.
+
+Against real hardware (``--hil-port`` for the Dynamixel hands, ``--hil-maestro``
+for heidari, ``--hil-can`` for tum) the daemon gets the real endpoint instead of
+the simulator's and :attr:`ProfileRig.sim` is None: the tests that need the
+ground truth or inject a fault are marked ``backdoor`` and skipped there.
+
+Timing: every wait here is on the daemon's own state (polled through ``status``)
+with a generous bound: the machine is shared (2 cores, several suites), and a
+bound is a hang detector, not a performance claim.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import time
+import tomllib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from handctl.daemon.client import ApiError, DaemonClient
+from handctl.daemon.telemetry import read_recording
+from handctl.demo.session import DaemonProcess, SimulatedHandProcess, resolve_profile
+
+PROFILES = ("ruth", "srrs", "heidari", "tum")
+#: the HIL device kind of each profile's bus (``hil_rig.KINDS``) and its bus name
+KIND = {"ruth": ("dynamixel", "dxl"), "srrs": ("dynamixel", "dxl"),
+        "heidari": ("maestro", "maestro"), "tum": ("can", "can")}
+#: the simulator's byte faults of each bus for "1 % dropped replies, 0.1 % corrupted
+#: bytes" (the Dynamixel and Maestro devices lose or flip bytes of their replies; the CAN
+#: station has no byte faults: the equivalent is a share of dropped status frames, which it
+#: does not offer per probability, so tum gets none here)
+LOSSY = {"ruth": "dxl.drop=0.01,dxl.corrupt=0.001,dxl.seed=7",
+         "srrs": "dxl.drop=0.01,dxl.corrupt=0.001,dxl.seed=7",
+         "heidari": "maestro.drop=0.01,maestro.corrupt=0.001,maestro.seed=7",
+         "tum": None}
+
+
+@dataclass
+class ProfileRig:
+    """A running hand: simulator (None on hardware), daemon, a client."""
+
+    profile: str
+    daemon: DaemonProcess
+    sim: SimulatedHandProcess | None
+    record_dir: Path
+    clients: list[DaemonClient] = field(default_factory=list)
+
+    def client(self, timeout_s: float = 30.0) -> DaemonClient:
+        c = self.daemon.client(timeout_s=timeout_s)
+        self.clients.append(c)
+        return c
+
+    @property
+    def api(self) -> DaemonClient:
+        if not self.clients:
+            self.client()
+        return self.clients[0]
+
+    def call(self, method: str, params: dict[str, Any] | None = None) -> Any:
+        return self.api.call(method, params or {})
+
+    def status(self, *sections: str) -> dict[str, Any]:
+        out: dict[str, Any] = self.call("status", {"sections": list(sections)} if sections
+                                        else {})
+        return out
+
+    def state(self) -> str:
+        """The supervisor's state (``holding``, ``fault_hold``, ``safe`` ...)."""
+        return str(self.status("supervisor")["supervisor"]["detail"]["state"])
+
+    def lifecycle(self) -> str:
+        return str(self.status("lifecycle")["lifecycle"]["state"])
+
+    def truth(self) -> dict[str, Any]:
+        assert self.sim is not None
+        out: dict[str, Any] = self.sim.backdoor().call("truth")["truth"]
+        return out
+
+    def backdoor(self, op: str, **params: Any) -> Any:
+        assert self.sim is not None
+        return self.sim.backdoor().call(op, **params)
+
+    def wait(self, done: Callable[[], bool], timeout_s: float, what: str,
+             every_s: float = 0.05) -> None:
+        """Poll ``done()`` until it holds; fail naming ``what`` and the supervisor's status."""
+        end = time.monotonic() + timeout_s
+        while not done():
+            if time.monotonic() > end:
+                sup = self.status("supervisor", "lifecycle")
+                life = sup["lifecycle"]
+                raise AssertionError(f"{self.profile}: {what} not within {timeout_s} s; "
+                                     f"lifecycle {life['state']} ({life.get('reason')}); "
+                                     f"{sup['supervisor']['status']}")
+            time.sleep(every_s)
+
+    def wait_state(self, state: str, timeout_s: float = 30.0, leave_first: str | None = None
+                   ) -> None:
+        """Wait for the supervisor state ``state`` (after leaving ``leave_first``, if given:
+        a request takes effect at the next step, so the old state may still be reported)."""
+        if leave_first is not None:
+            with contextlib.suppress(AssertionError):
+                self.wait(lambda: self.state() != leave_first, 2.0, f"leaving {leave_first}")
+        self.wait(lambda: self.state() == state, timeout_s, f"state {state}")
+
+    def limits(self) -> dict[str, dict[str, Any]]:
+        """Joint limits the daemon reports (``status`` hand.joints), by joint."""
+        joints = self.status("hand")["hand"]["joints"]
+        return {j["name"]: j for j in joints}
+
+    def recording(self) -> Path:
+        path = self.daemon.recording
+        assert path is not None
+        return path
+
+    def commands(self) -> list[dict[str, Any]]:
+        """Every ``/hand/command`` message recorded so far (files of this daemon, in order)."""
+        out = []
+        for path in sorted(self.record_dir.glob("*.mcap")):
+            records, _complete = read_recording(path)
+            out += [r.json() for r in records if r.topic == "/hand/command"]
+        return out
+
+    def stop(self) -> None:
+        for c in self.clients:
+            with contextlib.suppress(Exception):
+                c.close()
+        self.clients.clear()
+        with contextlib.suppress(Exception):
+            self.daemon.stop()
+        if self.sim is not None:
+            with contextlib.suppress(Exception):
+                self.sim.stop()
+
+
+def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = None,
+              daemon_args: tuple[str, ...] = ()) -> ProfileRig:
+    """Start the simulated hand (unless its bus is real) and the daemon, active."""
+    kind, bus = KIND[profile]
+    sim = None
+    if hil_target.is_real(kind):
+        endpoints: dict[str, str] = {bus: str(hil_target.real(kind))}
+    else:
+        sim = SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0)
+        endpoints = sim.endpoints.buses
+    record = tmp / f"{profile}-rec"
+    try:
+        daemon = DaemonProcess.start(profile, endpoints, socket=tmp / f"{profile}.sock",
+                                     record_dir=record,
+                                     extra_args=("--flush", "0.2", *daemon_args),
+                                     ready_timeout_s=90.0)
+    except BaseException:
+        if sim is not None:
+            sim.stop()
+        raise
+    return ProfileRig(profile, daemon, sim, record)
+
+
+@contextlib.contextmanager
+def running(profile: str, tmp: Path, hil_target: Any, **kw: Any) -> Iterator[ProfileRig]:
+    rig = start_rig(profile, tmp, hil_target, **kw)
+    try:
+        yield rig
+    finally:
+        rig.stop()
+
+
+def grasp(rig: ProfileRig, timeout_s: float = 40.0) -> None:
+    """Request the profile's grasp and wait until it holds."""
+    rig.wait(lambda: rig.state() == "idle", 20.0, "idle before the grasp")
+    rig.call("grasp", {})
+    rig.wait_state("holding", timeout_s, leave_first="idle")
+
+
+def release(rig: ProfileRig, timeout_s: float = 30.0) -> None:
+    rig.call("release", {})
+    rig.wait_state("idle", timeout_s, leave_first="holding")
+
+
+def outside_limits(commands: list[dict[str, Any]], limits: dict[str, dict[str, Any]]
+                   ) -> list[str]:
+    """Every recorded setpoint value outside its joint's limits (empty: none)."""
+    bad = []
+    for msg in commands:
+        for joint, sp in (msg.get("setpoints") or {}).items():
+            lim = limits[joint]
+            pos, eff = sp.get("position"), sp.get("effort")
+            if pos is not None and not (math.isfinite(pos)
+                                        and lim["lower"] - 1e-9 <= pos <= lim["upper"] + 1e-9):
+                bad.append(f"cycle {msg.get('cycle')}: {joint} position {pos}")
+            if eff is not None:
+                cap = lim.get("effort_limit")
+                if cap is None or not (math.isfinite(eff) and abs(eff) <= cap + 1e-9):
+                    bad.append(f"cycle {msg.get('cycle')}: {joint} effort {eff}")
+    return bad
+
+
+def toml_limits_rad(profile: str) -> dict[str, tuple[float, float]]:
+    """The Dynamixel profiles' joint limits read straight from the TOML (deg -> rad): an
+    independent statement of the limits the daemon reports."""
+    data = tomllib.loads(resolve_profile(profile).read_text())
+    return {n: (math.radians(j["lower_deg"]), math.radians(j["upper_deg"]))
+            for n, j in data["joint"].items() if "lower_deg" in j}
+
+
+def kill_hard(rig: ProfileRig) -> int | None:
+    """``kill -9`` the daemon; returns its exit status."""
+    return rig.daemon.stop(signal.SIGKILL, timeout_s=10.0)
+
+
+__all__ = ["KIND", "LOSSY", "PROFILES", "ApiError", "ProfileRig", "grasp", "kill_hard",
+           "outside_limits", "release", "running", "start_rig", "toml_limits_rad"]

@@ -1,0 +1,54 @@
+"""1 % dropped reply bytes and 0.1 % corrupted bytes on the bus: the sequence survives and
+no command the daemon sent is outside the profile's limits (issue 14 §4).
+
+The simulator's own byte faults (``dxl.drop``/``dxl.corrupt`` on the Dynamixel
+hands, ``maestro.drop``/``maestro.corrupt`` on heidari) act on every byte the
+device sends back, so a reply loses a byte (a timeout, retried) or arrives with a
+flipped bit (a checksum or CRC error, retried) at about the stated rates. tum is
+not here: its CAN station has no byte faults (a CAN frame with a flipped bit is
+discarded by the controller's CRC and never reaches the host; the station's own
+faults are per node: ``drop_status``, ``stale``), see docs/hand_sequences.md.
+
+Every ``/hand/command`` message of the recording is checked against the limits the
+daemon reports, which test_profiles_hil.py checks against the TOML.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from profile_rig import LOSSY, ProfileRig, grasp, outside_limits, release, start_rig
+
+pytestmark = pytest.mark.backdoor("dynamixel")
+
+
+@pytest.fixture(scope="module", params=[p for p, spec in LOSSY.items() if spec])
+def lossy(request: pytest.FixtureRequest, hil_target: Any,
+          tmp_path_factory: pytest.TempPathFactory) -> Iterator[ProfileRig]:
+    profile = request.param
+    if hil_target.is_real("dynamixel") or hil_target.is_real("maestro"):
+        pytest.skip("byte faults are the simulator's")
+    r = start_rig(profile, tmp_path_factory.mktemp(f"{profile}-lossy"), hil_target,
+                  faults=LOSSY[profile])
+    try:
+        yield r
+    finally:
+        r.stop()
+
+
+def test_dropped_and_corrupted_bytes_are_survived_within_limits(lossy: ProfileRig) -> None:
+    rig = lossy
+    grasp(rig, timeout_s=60.0)
+    time.sleep(2.0)                      # hold for a while on the lossy bus
+    assert rig.state() in ("holding", "fault_hold"), rig.status("supervisor")
+    release(rig, timeout_s=60.0)
+    assert rig.lifecycle() == "active"
+    buses = rig.status("buses")["buses"]
+    # the faults did happen: errors were seen on the bus (counted by the daemon's owners)
+    assert "error" in str(buses) or "timeout" in str(buses) or "retr" in str(buses), buses
+    commands = rig.commands()
+    assert commands, "nothing recorded"
+    assert outside_limits(commands, rig.limits()) == []
