@@ -8,6 +8,7 @@ Lock-step (:mod:`lockstep`): the real ``SrrsHand`` over the pty, the real
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -127,3 +128,19 @@ def test_the_socket_holds_the_object_while_the_hand_opens_and_gives_it_back(
     srrs.supervisor.request("grasp", {})
     srrs.run_until(lambda: srrs.truth()["object"]["phase"] == "released", 10.0)
     assert len(srrs.truth()["contacts"]) == 3
+
+
+def test_a_transient_hold_keeps_the_grasp(srrs: Lockstep) -> None:
+    """Was: the hand's hold set every goal to the present position, which in current-based
+    position mode takes the squeeze away: the fingers went slack and the object dropped on
+    every transient hold (the supervisor's fault_hold on a stale read, the daemon's
+    stale-feedback guard)."""
+    _held(srrs)
+    srrs.hand.hold()
+    for _ in range(100):               # 0.5 s of world time with nothing else sent
+        srrs._sync()
+        srrs.clock.advance(srrs.period_s)
+    truth = srrs.truth()
+    assert truth["object"]["phase"] == "released" and len(truth["contacts"]) == 3
+    sample = srrs.hand.read(time.monotonic() + 1.0).sample
+    assert np.all(np.abs(sample.effort) >= srrs.supervisor.params.contact_current_a), sample

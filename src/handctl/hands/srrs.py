@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
-from handctl.actuator import Actuators, Sample
+from handctl.actuator import Actuators, Sample, Setpoint
 from handctl.config import load_toml
 from handctl.errors import ConfigError, HandctlError
 from handctl.grasp.srrs_grasp import MU_MAX, OBJECT_MASS_KG
@@ -200,6 +200,36 @@ class SrrsHand(Hand):
         self._rotation = np.eye(3)
         self._solved: tuple[tuple[float, ...], dict[str, Any]] | None = None
         self._rows: list[int] | None = None
+        #: the last setpoint sent to each finger (what :meth:`hold` keeps)
+        self._last_sent: dict[str, Setpoint] = {}
+
+    def command(self, setpoints: Mapping[str, Setpoint]) -> None:
+        super().command(setpoints)
+        self._last_sent.update(setpoints)
+
+    def hold(self) -> None:
+        """Hold the grasp: every finger keeps its last goal and Goal Current.
+
+        The fingers run in current-based position mode, and a held object's goals lie
+        beyond the contacts (the squeeze): the adapter's hold (goal = present position)
+        would take the squeeze away and drop the object on every transient hold (a stale
+        read on a loaded bus). The supervisor ramps its goals, so the last goal is at
+        most one ramp step ahead of a moving finger: re-sending it stops the motion there.
+        Fingers without a goal sent yet hold their present position."""
+        missing = [j.name for j in self.joints if j.name not in self._last_sent]
+        if missing:
+            super().hold()
+            self._last_sent.clear()
+            return
+        super().command(dict(self._last_sent))
+
+    def enable(self) -> None:
+        self._last_sent.clear()  # enabling holds where the fingers are: no old goal applies
+        super().enable()
+
+    def safe_stop(self) -> list[str]:
+        self._last_sent.clear()  # the safe state is the adapter's: a later hold starts anew
+        return super().safe_stop()
 
     def set_reference(self, theta1_rad: npt.ArrayLike | None) -> None:
         """Measure the object's rotation from the grasp held at these θ1 (rad, 3), or
