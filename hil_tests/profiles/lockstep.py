@@ -57,6 +57,16 @@ class Lockstep:
             self.sim.close()
             raise
         self.t_s = 10.0
+        #: a hand whose devices stream their state (CAN drives) rather than answer reads
+        self.streamed = any(type(g).__name__ == "HydraulicActuators"
+                            for g in self.hand.groups.values())
+        for g in self.hand.groups.values():
+            # stepped: a frame's wall-clock age says nothing (the host waits for the step);
+            # staleness is still judged by the drives' rolling counters (as hil_tests/hands)
+            for st in getattr(g, "_state", {}).values():
+                drive = getattr(st, "drive", None)
+                if drive is not None and hasattr(drive, "settings"):
+                    drive.settings = dataclasses.replace(drive.settings, max_feedback_age_s=5.0)
         self.decisions: list[Decision] = []
         self.states: list[str] = []
 
@@ -76,7 +86,13 @@ class Lockstep:
         return Observation(self.t_s, state, fresh, 0.0, 0)
 
     def step(self) -> Decision:
-        """One cycle: read, step the supervisor, act, write, advance the world."""
+        """One cycle: read, step the supervisor, act, write, advance the world.
+
+        On a CAN hand the drives send their status frames as the world steps (they are
+        not asked): there the world steps first and the read takes the frames it sent."""
+        if self.streamed:
+            self.clock.advance(self.period_s)
+            self.t_s += self.period_s
         d: Decision = self.supervisor.step(self.observe())
         if d.action == "enable":
             self.hand.enable()
@@ -93,14 +109,19 @@ class Lockstep:
         state = str(self.supervisor.status()["state"])
         if not self.states or self.states[-1] != state:
             self.states.append(state)
-        self._sync()
-        self.clock.advance(self.period_s)
-        self.t_s += self.period_s
+        if not self.streamed:
+            self._sync()
+            self.clock.advance(self.period_s)
+            self.t_s += self.period_s
         return d
 
     def _sync(self) -> None:
-        """Every command sent has been taken before the world steps (a round trip)."""
-        self.hand.read(time.monotonic() + 1.0)
+        """Every command sent has been taken before the world steps (a round trip; on a
+        CAN hand a short wait: its frames go out at once and nothing answers them)."""
+        if self.streamed:
+            time.sleep(0.002)
+        else:
+            self.hand.read(time.monotonic() + 1.0)
 
     def run_until(self, done: Callable[[], bool], timeout_s: float) -> None:
         """Step until ``done()`` or ``timeout_s`` of world time, then fail with the states."""

@@ -56,6 +56,24 @@ class ProfileRig:
     sim: SimulatedHandProcess | None
     record_dir: Path
     clients: list[DaemonClient] = field(default_factory=list)
+    #: how it was started (``restart`` repeats it)
+    how: dict[str, Any] = field(default_factory=dict)
+    restarts: int = 0
+
+    def object_gone(self) -> bool:
+        """The simulated object was dropped (it leaves the scene: nothing to grasp)."""
+        if self.sim is None:
+            return False
+        obj = self.truth().get("object")
+        return obj is None or bool(obj.get("dropped")) or obj.get("phase") == "dropped"
+
+    def restart(self) -> None:
+        """Stop both processes and start them again (a dropped object is back in place)."""
+        self.stop()
+        fresh = start_rig(self.profile, self.how["tmp"] / f"restart{self.restarts + 1}",
+                          self.how["hil_target"], **self.how["kw"])
+        self.daemon, self.sim, self.record_dir = fresh.daemon, fresh.sim, fresh.record_dir
+        self.restarts += 1
 
     def client(self, timeout_s: float = 30.0) -> DaemonClient:
         c = self.daemon.client(timeout_s=timeout_s)
@@ -154,6 +172,7 @@ def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = 
     else:
         sim = SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0)
         endpoints = sim.endpoints.buses
+    tmp.mkdir(parents=True, exist_ok=True)
     record = tmp / f"{profile}-rec"
     try:
         daemon = DaemonProcess.start(profile, endpoints, socket=tmp / f"{profile}.sock",
@@ -164,7 +183,9 @@ def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = 
         if sim is not None:
             sim.stop()
         raise
-    return ProfileRig(profile, daemon, sim, record)
+    return ProfileRig(profile, daemon, sim, record,
+                      how={"tmp": tmp, "hil_target": hil_target,
+                           "kw": {"faults": faults, "daemon_args": daemon_args}})
 
 
 @contextlib.contextmanager

@@ -22,8 +22,12 @@ from scipy.spatial.transform import Rotation
 from handctl.daemon.client import ApiError
 from handctl.daemon.telemetry import read_recording
 
-#: the joint each profile's overload is injected on (heidari: none, see below)
+#: the joint each profile's hardware fault is injected on, and the fault: a servo error
+#: bit in the servo's Shutdown mask (the profile's XM430s shut down on overheating, not on
+#: overload: 0x14; the MX-64 tendon on overload), a hung drive (tum), a mute controller
+#: (heidari)
 OVERLOAD_JOINT = {"ruth": "tendon", "srrs": "finger2", "tum": "f2_middle"}
+FAULT = {"ruth": "overload", "srrs": "overheat", "tum": "stuck", "heidari": "mute"}
 
 
 @pytest.fixture(scope="module", params=PROFILES)
@@ -43,7 +47,10 @@ def _backdoor(rig: ProfileRig) -> None:
 
 
 def _ready(rig: ProfileRig) -> None:
-    """Leave the hand active and idle for the next test (recover from a fault if need be)."""
+    """Leave the hand active and idle for the next test (recover from a fault if need be;
+    start both processes again if an earlier test dropped the object: it left the scene)."""
+    if rig.object_gone():
+        rig.restart()
     if rig.lifecycle() == "fault":
         rig.call("recover", {})
     if rig.lifecycle() == "inactive":
@@ -52,6 +59,9 @@ def _ready(rig: ProfileRig) -> None:
     if state in ("safe", "stopped", "holding", "fault_hold"):
         rig.call("release", {})
     rig.wait(lambda: rig.state() == "idle", 30.0, "idle again")
+    if rig.object_gone():   # the opening let it fall
+        rig.restart()
+        rig.wait(lambda: rig.state() == "idle", 30.0, "idle after the restart")
 
 
 # -- the sequence ----------------------------------------------------------------------------
@@ -126,7 +136,7 @@ def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -
     _ready(rig)
     grasp(rig)
     joint = OVERLOAD_JOINT.get(rig.profile, "maestro")
-    fault = {"tum": "stuck", "heidari": "mute"}.get(rig.profile, "overload")
+    fault = FAULT[rig.profile]
     target = {"bus": joint} if rig.profile == "heidari" else {"joint": joint}
     rig.backdoor("fault", fault=fault, **target)
     seen: list[str] = []
@@ -139,7 +149,7 @@ def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -
         return any(st in ("safe", "recovering") for st in seen)
     rig.wait(tripped, 20.0, f"the safe state after {fault} on {joint}")
     assert any(joint in t for t in texts), texts[-1]
-    if fault == "overload":
+    if fault in ("overload", "overheat"):
         # the supervisor reboots the overloaded servo and resumes or aborts to opening
         rig.wait(lambda: rig.state() in ("holding", "releasing", "idle"), 30.0,
                  "the recovery")

@@ -200,36 +200,6 @@ class SrrsHand(Hand):
         self._rotation = np.eye(3)
         self._solved: tuple[tuple[float, ...], dict[str, Any]] | None = None
         self._rows: list[int] | None = None
-        #: the last setpoint sent to each finger (what :meth:`hold` keeps)
-        self._last_sent: dict[str, Setpoint] = {}
-
-    def command(self, setpoints: Mapping[str, Setpoint]) -> None:
-        super().command(setpoints)
-        self._last_sent.update(setpoints)
-
-    def hold(self) -> None:
-        """Hold the grasp: every finger keeps its last goal and Goal Current.
-
-        The fingers run in current-based position mode, and a held object's goals lie
-        beyond the contacts (the squeeze): the adapter's hold (goal = present position)
-        would take the squeeze away and drop the object on every transient hold (a stale
-        read on a loaded bus). The supervisor ramps its goals, so the last goal is at
-        most one ramp step ahead of a moving finger: re-sending it stops the motion there.
-        Fingers without a goal sent yet hold their present position."""
-        missing = [j.name for j in self.joints if j.name not in self._last_sent]
-        if missing:
-            super().hold()
-            self._last_sent.clear()
-            return
-        super().command(dict(self._last_sent))
-
-    def enable(self) -> None:
-        self._last_sent.clear()  # enabling holds where the fingers are: no old goal applies
-        super().enable()
-
-    def safe_stop(self) -> list[str]:
-        self._last_sent.clear()  # the safe state is the adapter's: a later hold starts anew
-        return super().safe_stop()
 
     def set_reference(self, theta1_rad: npt.ArrayLike | None) -> None:
         """Measure the object's rotation from the grasp held at these θ1 (rad, 3), or
@@ -302,10 +272,57 @@ class SrrsHand(Hand):
         return {**out, **solved}
 
 
+class GraspHold:
+    """The fingers' actuator group, whose ``hold`` holds the grasp.
+
+    The fingers run in current-based position mode, and a held object's goals lie
+    beyond the contacts (the squeeze): the adapter's hold (goal = present position)
+    takes the squeeze away and lets the object go, on every transient hold (the
+    supervisor's hold on a stale read, the daemon's hold on a loaded bus), and it
+    needs a fresh read first (a timeout there faulted the daemon). This hold re-sends
+    the last goals and Goal Currents instead: the supervisor ramps its goals, so a
+    moving finger's last goal is at most one ramp step ahead of it and it stops there;
+    a held object keeps its squeeze. Until a goal has been sent (after ``enable`` or the
+    safe state) it is the adapter's hold. Everything else is the adapter's.
+    """
+
+    def __init__(self, group: Actuators) -> None:
+        self.inner = group
+        self._last: dict[str, Setpoint] = {}
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def command(self, setpoints: Mapping[str, Setpoint]) -> None:
+        self.inner.command(setpoints)
+        self._last.update(setpoints)
+
+    def hold(self) -> None:
+        if {j.name for j in self.inner.joints} <= set(self._last):
+            self.inner.command(dict(self._last))
+        else:
+            self._last.clear()
+            self.inner.hold()
+
+    def enable(self) -> None:
+        self._last.clear()  # enabling holds where the fingers are: no old goal applies
+        self.inner.enable()
+
+    def safe_stop(self) -> None:
+        self._last.clear()  # the safe state is the adapter's
+        self.inner.safe_stop()
+
+    def recover(self, joint: str) -> str:
+        self._last.clear()  # a rebooted servo holds where it is
+        return self.inner.recover(joint)
+
+
 def build(profile: SrrsProfile, endpoints: Mapping[str, str] | None = None) -> SrrsHand:
-    """Open the hand's bus (the profile's endpoint, or ``endpoints[bus]``)."""
+    """Open the hand's bus (the profile's endpoint, or ``endpoints[bus]``); the fingers'
+    group holds the grasp (:class:`GraspHold`)."""
     raw = profile.sections
-    groups, opened = open_groups(raw, raw.joint, JOINTS, endpoints)
+    opened_groups, opened = open_groups(raw, raw.joint, JOINTS, endpoints)
+    groups: dict[str, Actuators] = {bus: GraspHold(g) for bus, g in opened_groups.items()}
     hand = SrrsHand(groups, loop_rate_hz=raw.loop_rate_hz, safe_state=raw.safe_state,
                     profile=profile, model=profile.model, endpoints=opened)
     assert raw.grasp is not None
@@ -314,4 +331,5 @@ def build(profile: SrrsProfile, endpoints: Mapping[str, str] | None = None) -> S
     return hand
 
 
-__all__ = ["JOINTS", "SrrsHand", "SrrsProfile", "build", "load_profile", "profile_from_data"]
+__all__ = ["JOINTS", "GraspHold", "SrrsHand", "SrrsProfile", "build", "load_profile",
+           "profile_from_data"]
