@@ -113,8 +113,14 @@ def bring_back(c: DaemonClient) -> None:
 def one_cycle(c: DaemonClient, hold_s: float, timeout_s: float) -> None:
     """grasp -> holding -> hold -> release -> idle (raises on anything else)."""
     wait_for(c, lambda s: s == "idle", timeout_s)
-    c.call("grasp", {})
-    wait_for(c, lambda s: s == "holding", timeout_s, leave="idle")
+    for _attempt in range(3):
+        # an accepted request is dropped if a transient hold is in force when it would
+        # apply ("grasp dropped: the hand moved on"): still idle after 3 s, ask again
+        c.call("grasp", {})
+        with contextlib.suppress(TimeoutError):
+            wait_for(c, lambda s: s != "idle", 3.0)
+            break
+    wait_for(c, lambda s: s == "holding", timeout_s)
     time.sleep(hold_s)
     c.call("release", {})
     wait_for(c, lambda s: s == "idle", timeout_s, leave="holding")

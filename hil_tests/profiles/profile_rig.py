@@ -31,7 +31,12 @@ from typing import Any
 
 from handctl.daemon.client import ApiError, DaemonClient
 from handctl.daemon.telemetry import read_recording
-from handctl.demo.session import DaemonProcess, SimulatedHandProcess, resolve_profile
+from handctl.demo.session import (
+    ChildFailed,
+    DaemonProcess,
+    SimulatedHandProcess,
+    resolve_profile,
+)
 
 PROFILES = ("ruth", "srrs", "heidari", "tum")
 #: the HIL device kind of each profile's bus (``hil_rig.KINDS``) and its bus name
@@ -175,10 +180,19 @@ def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = 
     tmp.mkdir(parents=True, exist_ok=True)
     record = tmp / f"{profile}-rec"
     try:
-        daemon = DaemonProcess.start(profile, endpoints, socket=tmp / f"{profile}.sock",
-                                     record_dir=record,
-                                     extra_args=("--flush", "0.2", *daemon_args),
-                                     ready_timeout_s=90.0)
+        for attempt in range(3):
+            try:
+                daemon = DaemonProcess.start(profile, endpoints,
+                                             socket=tmp / f"{profile}.sock", record_dir=record,
+                                             extra_args=("--flush", "0.2", *daemon_args),
+                                             ready_timeout_s=90.0)
+                break
+            except ChildFailed:
+                # on a loaded machine one write of the activation may miss its reply
+                # window (enable is refused, the daemon exits): start it again
+                if attempt == 2:
+                    raise
+                time.sleep(1.0)
     except BaseException:
         if sim is not None:
             sim.stop()
@@ -200,8 +214,15 @@ def running(profile: str, tmp: Path, hil_target: Any, **kw: Any) -> Iterator[Pro
 def grasp(rig: ProfileRig, timeout_s: float = 40.0) -> None:
     """Request the profile's grasp and wait until it holds."""
     rig.wait(lambda: rig.state() == "idle", 20.0, "idle before the grasp")
-    rig.call("grasp", {})
-    rig.wait_state("holding", timeout_s, leave_first="idle")
+    for _attempt in range(3):
+        # an accepted request is dropped if the hand is in a (transient) hold when it
+        # would apply (supervisor/shared.py: "grasp dropped: the hand moved on"); a user's
+        # program sees the hand still idle and asks again
+        rig.call("grasp", {})
+        with contextlib.suppress(AssertionError):
+            rig.wait(lambda: rig.state() != "idle", 3.0, "the grasp starting")
+            break
+    rig.wait_state("holding", timeout_s)
 
 
 def release(rig: ProfileRig, timeout_s: float = 30.0) -> None:

@@ -191,8 +191,11 @@ class Operations:
         if plant is None or plant.any_dead() or any(
                 o.stuck_s(time.monotonic()) > s.stuck_fault_s for o in plant.owners.values()):
             if plant is not None:
-                # close first: a bus that still works would refuse a second opening
-                plant.close(timeout_s=1.0)
+                # close first: a bus that still works would refuse a second opening (and
+                # an owner thread still in a read of a dead bus needs its read timeout
+                # first: on a loaded machine 1 s was not always enough, the port stayed
+                # open and the reopening found it "in use by another program")
+                plant.close(timeout_s=s.action_timeout_s)
                 loop.plant = None
             try:
                 hand = loop.build_hand()

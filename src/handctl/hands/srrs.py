@@ -35,7 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from handctl.actuator import Actuators, Sample, Setpoint
 from handctl.config import load_toml
-from handctl.errors import ConfigError, HandctlError
+from handctl.errors import ConfigError, DeviceError, HandctlError
 from handctl.grasp.srrs_grasp import MU_MAX, OBJECT_MASS_KG
 from handctl.hands.base import Hand, HandProfile
 from handctl.hands.dynamixel_group import joint_table, open_groups
@@ -283,7 +283,8 @@ class GraspHold:
     the last goals and Goal Currents instead: the supervisor ramps its goals, so a
     moving finger's last goal is at most one ramp step ahead of it and it stops there;
     a held object keeps its squeeze. Until a goal has been sent (after ``enable`` or the
-    safe state) it is the adapter's hold. Everything else is the adapter's.
+    safe state) it is the adapter's hold, whose joints not read keep their goals.
+    Everything else is the adapter's.
     """
 
     def __init__(self, group: Actuators) -> None:
@@ -300,9 +301,16 @@ class GraspHold:
     def hold(self) -> None:
         if {j.name for j in self.inner.joints} <= set(self._last):
             self.inner.command(dict(self._last))
-        else:
-            self._last.clear()
+            return
+        self._last.clear()
+        try:
             self.inner.hold()
+        except DeviceError as exc:
+            # the adapter holds the joints it read and leaves the others' goals unchanged,
+            # then says so: unchanged goals are this hold's meaning, and the read faults
+            # are reported by the reads themselves
+            if not str(exc.why).startswith("hold:"):
+                raise
 
     def enable(self) -> None:
         self._last.clear()  # enabling holds where the fingers are: no old goal applies

@@ -132,6 +132,10 @@ class DynamixelActuators:
         for j in self.config:
             sid = j.servo_id
             table = bus.table(sid)
+            if "Bus Watchdog" in table and bus.read(sid, "Bus Watchdog"):
+                # a watchdog that fired (a dead host or a pulled cable) refuses every Goal
+                # write with a Data Range Error until cleared; arm_watchdog re-arms it
+                bus.write(sid, "Bus Watchdog", 0)
             if bus.read(sid, "Operating Mode") != j.mode:
                 bus.write(sid, "Torque Enable", 0)  # Operating Mode is EEPROM
                 bus.write(sid, "Operating Mode", j.mode)  # (this resets gains and profile)
