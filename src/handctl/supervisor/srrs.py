@@ -39,7 +39,13 @@ from handctl.supervisor.requests import RequestError
 from handctl.supervisor.sequence import SequenceSupervisor
 from handctl.supervisor.signals import Debounce, StallDetector
 from handctl.supervisor.srrs_chart import FINGERS, SrrsChart, SrrsParams
-from handctl.supervisor.srrs_plan import RotationTask, SrrsHeld, grasp_check, plan_task
+from handctl.supervisor.srrs_plan import (
+    RotationTask,
+    SegmentEnd,
+    SrrsHeld,
+    grasp_check,
+    plan_task,
+)
 
 
 class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
@@ -73,9 +79,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         self.step_index = 0
         self.offset_rad = np.zeros(3)
         self.segment_complete = False
-        #: when this segment's last IK step was first commanded, s (None: not yet)
-        self.last_step_s: float | None = None
-        self.settle_ref = np.zeros(3)
+        self.segment_end = SegmentEnd()
         self.rotated_rad = 0.0
         self.orientation = np.eye(3)
 
@@ -268,7 +272,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
     def enter_rotating(self) -> None:
         self.slip_watch.reset()
         self.step_index, self.segment_complete = 0, False
-        self.last_step_s = None
+        self.segment_end.reset()
         t, held = self.task, self.held
         if t is None or held is None or self.cycle_index >= t.cycles:
             return
@@ -290,7 +294,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         path = self.task.paths[self.cycle_index] + self.offset_rad
         here = self.model.theta(self._positions())
         self.step_index = int(np.argmin(np.max(np.abs(path - here), axis=1)))
-        self.last_step_s = None
+        self.segment_end.reset()
 
     @property
     def rotate_timeout_s(self) -> float:
@@ -315,7 +319,8 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         # the goal presses only rotate_squeeze_rad beyond the IK contact: position control
         # (a saturated squeeze would leave the orientation to the torque balance)
         contact = self.model.positions(path[self.step_index])
-        at_end = self._segment_settled(path, here)
+        at_end = self.segment_end.done(self.t_s, path, here,
+                                       self.step_index == len(path) - 1, p)
         goal = self._squeeze_goal(contact, p.rotate_squeeze_rad)
         if at_end and self.held is not None:
             self.segment_complete = True
@@ -326,28 +331,6 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             # would let the three equal torques turn it back)
             self.held.goal_rad = goal
         return self._fingers(goal, max(self.current_a, p.rotate_current_a))
-
-    def _segment_settled(self, path: np.ndarray, here: np.ndarray) -> bool:
-        """The segment's last IK step has been commanded, the fingers have stayed within
-        ``stall_tolerance_rad`` for ``rotate_settle_s``, and each is within
-        ``reach_tolerance_rad`` of the path's end or short of it by at most
-        ``rotate_lag_fraction`` of its travel (open loop: the pads' compliance keeps the
-        measured angles a few hundredths of a radian off the IK path)."""
-        p = self.params
-        if self.step_index < len(path) - 1:
-            return False
-        if self.last_step_s is None or float(np.max(np.abs(here - self.settle_ref))) > \
-                p.stall_tolerance_rad:
-            self.last_step_s, self.settle_ref = self.t_s, here.copy()
-            return False
-        if self.t_s - self.last_step_s < p.rotate_settle_s:
-            return False
-        # still, and near the path's end: within the tolerance or a fraction of each
-        # finger's travel (a finger that did not follow its path is the phase timeout)
-        gap = np.abs(path[-1] - here)
-        travel = np.abs(path[-1] - path[0])
-        return bool(np.all((gap <= p.reach_tolerance_rad)
-                           | (gap <= p.rotate_lag_fraction * travel)))
 
     def _squeeze_goal(self, contact: np.ndarray, squeeze_rad: float | None = None
                       ) -> np.ndarray:

@@ -139,3 +139,35 @@ def plan_task(model: SrrsModel, hand: HandSpec, params: SrrsParams, grasp: SrrsG
         paths += [path_full] * (n - 1) + [path_last]
     return RotationTask(axis, total_rad, tuple(segments), tuple(paths),
                         np.asarray(grasp.theta1_grasp_rad, dtype=float).copy())
+
+
+class SegmentEnd:
+    """When a rotation segment has ended: its last IK step has been commanded, the fingers
+    have stayed within ``stall_tolerance_rad`` for ``rotate_settle_s``, and each is within
+    ``reach_tolerance_rad`` of the path's end or short of it by at most
+    ``rotate_lag_fraction`` of its travel (open loop: the pads' compliance keeps the
+    measured angles a few hundredths of a radian off the IK path)."""
+
+    def __init__(self) -> None:
+        #: since when the fingers have been still after the last step, s (None: not yet)
+        self.since: float | None = None
+        self.ref = np.zeros(3)
+
+    def reset(self) -> None:
+        self.since = None
+
+    def done(self, t_s: float, path: np.ndarray, here: np.ndarray, at_last_step: bool,
+             params: SrrsParams) -> bool:
+        p = params
+        if not at_last_step:
+            return False
+        if self.since is None or float(np.max(np.abs(here - self.ref))) > \
+                p.stall_tolerance_rad:
+            self.since, self.ref = t_s, here.copy()
+            return False
+        if t_s - self.since < p.rotate_settle_s:
+            return False
+        gap = np.abs(path[-1] - here)
+        travel = np.abs(path[-1] - path[0])
+        return bool(np.all((gap <= p.reach_tolerance_rad)
+                           | (gap <= p.rotate_lag_fraction * travel)))
