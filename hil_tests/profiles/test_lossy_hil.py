@@ -46,9 +46,11 @@ def test_dropped_and_corrupted_bytes_are_survived_within_limits(lossy: ProfileRi
     assert rig.state() in ("holding", "fault_hold"), rig.status("supervisor")
     release(rig, timeout_s=60.0)
     assert rig.lifecycle() == "active"
-    buses = rig.status("buses")["buses"]
-    # the faults did happen: errors were seen on the bus (counted by the daemon's owners)
-    assert "error" in str(buses) or "timeout" in str(buses) or "retr" in str(buses), buses
+    if rig.profile != "heidari":
+        # the faults did happen: reads failed or came late (the daemon's bus counters);
+        # heidari's host reads almost nothing back (no feedback), so there is little to lose
+        buses = rig.status("buses")["buses"]
+        assert any(b.get("failed_reads") or b.get("late_reads") for b in buses.values()), buses
     commands = rig.commands()
     assert commands, "nothing recorded"
     assert outside_limits(commands, rig.limits()) == []

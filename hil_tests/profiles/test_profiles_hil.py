@@ -77,9 +77,10 @@ def test_limits_the_daemon_reports_are_the_profiles(rig: ProfileRig) -> None:
 def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRig) -> None:
     """grasp -> (manipulate) -> release through the API; the object from the backdoor.
 
-    Tolerances: ruth and heidari hold the object where it was placed, within 10 mm
-    (the grasp centres it; measured 1-6 mm); srrs rotates it 10° about x, the
-    achieved rotation within 6° of the command (open-loop IK on compliant pads: 3.7°
+    Tolerances: ruth holds the object where it was placed, within 10 mm (the grasp
+    centres it); heidari's object is fixed: both fingers press on it; srrs rotates it
+    10° about x, the achieved rotation within 6° of the command (open-loop IK on
+    compliant pads: 3.7°
     in lock-step, more when the loop misses cycles on a loaded machine); tum moves it
     2 mm up, the achieved offset within 1.5 mm of the command. Every profile: not
     dropped while held, released at the end.
@@ -113,12 +114,15 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
         moved = (np.array(t["object"]["position_m"]) - x0) * 1e3
         assert not t["object"]["dropped"]
         assert np.linalg.norm(moved - [0.0, 0.0, 2.0]) < 1.5, moved
+    elif p == "heidari":
+        # the gripper's object is a fixed cylinder (the world does not move it): the
+        # ground truth of the open-loop grasp is that both fingers press on it
+        assert {c["finger"] for c in held["contacts"]} >= {"thumb", "index"}, held["contacts"]
     else:
-        key = "position_m" if "position_m" in (before["object"] or {}) else "centre_m"
-        x0 = np.array(before["object"][key])
-        x1 = np.array(held["object"][key])
+        x0 = np.array(before["object"]["position_m"])
+        x1 = np.array(held["object"]["position_m"])
         assert np.linalg.norm(x1 - x0) < 0.010, (x0, x1)
-        assert not held["object"].get("dropped", False)
+        assert not held["object"]["dropped"]
     release(rig)
     status = rig.status("supervisor")["supervisor"]
     assert status["severity"] in ("ok", "warn"), status["status"]
@@ -143,12 +147,18 @@ def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -
     texts: list[str] = []
 
     def tripped() -> bool:
-        s = rig.status("supervisor")["supervisor"]
-        seen.append(s["detail"]["state"])
-        texts.append(s["status"] + " " + " ".join(e["message"] for e in s["detail"]["events"]))
-        return any(st in ("safe", "recovering") for st in seen)
+        # the supervisor's safe state, or the daemon's fault (its safe stop: a hold that
+        # cannot reach the device faults the daemon), with the reason in either
+        s = rig.status("supervisor", "lifecycle")
+        sup, life = s["supervisor"], s["lifecycle"]
+        seen.append("fault" if life["state"] == "fault" else sup["detail"]["state"])
+        texts.append(sup["status"] + " " + str(life.get("reason")) + " "
+                     + " ".join(e["message"] for e in sup["detail"]["events"]))
+        return any(st in ("safe", "recovering", "fault") for st in seen)
     rig.wait(tripped, 20.0, f"the safe state after {fault} on {joint}")
     assert any(joint in t for t in texts), texts[-1]
+    if fault == "mute":
+        rig.backdoor("fault", fault="unmute", **target)
     if fault in ("overload", "overheat"):
         # the supervisor reboots the overloaded servo and resumes or aborts to opening
         rig.wait(lambda: rig.state() in ("holding", "releasing", "idle"), 30.0,
@@ -156,8 +166,8 @@ def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -
         events = rig.status("supervisor")["supervisor"]["detail"]["events"]
         assert any("recover" in e["message"] or "reboot" in e["message"] for e in events), \
             [e["message"] for e in events]
-    else:
-        rig.backdoor("fault", fault="unmute" if fault == "mute" else "unstick", **target)
+    elif fault == "stuck":
+        rig.backdoor("fault", fault="unstick", **target)
     _ready(rig)
     assert rig.lifecycle() == "active"
 
