@@ -52,9 +52,9 @@ PROFILES = ("ruth", "srrs", "heidari", "tum")
 
 
 def _counters(c: DaemonClient) -> tuple[float, int, int, int]:
-    s = c.call("status", {"sections": ["state", "loop"]})
-    loop = s["loop"]
-    return s["state"]["t_s"], int(loop["cycles"]), int(loop["misses"]), int(loop["skipped"])
+    loop = c.call("status", {"sections": ["loop"]})["loop"]
+    # CLOCK_MONOTONIC: the daemon's clock too (one clock for every process of the machine)
+    return time.monotonic(), int(loop["cycles"]), int(loop["misses"]), int(loop["skipped"])
 
 
 def loop_phase(c: DaemonClient, pids: dict[str, int | None], seconds: float,

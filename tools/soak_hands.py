@@ -43,7 +43,7 @@ import numpy as np
 
 from handctl.daemon.client import ApiError, DaemonClient
 from handctl.daemon.telemetry import read_recording
-from handctl.demo.session import DaemonProcess, SimulatedHandProcess
+from handctl.demo.session import ChildFailed, DaemonProcess, SimulatedHandProcess
 
 
 def rss_mb(pid: int | None) -> float:
@@ -66,10 +66,20 @@ def hand_session(profile: str, tmp: Path, *, faults: str | None = None,
                  ) -> Iterator[tuple[SimulatedHandProcess, DaemonProcess]]:
     """The simulated hand and the daemon (active, recording into ``tmp/rec``)."""
     with SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0) as sim:
-        daemon = DaemonProcess.start(profile, sim.endpoints, socket=tmp / "d.sock",
-                                     record_dir=tmp / "rec",
-                                     extra_args=("--log-level", "error", *daemon_args),
-                                     ready_timeout_s=90.0)
+        for attempt in range(3):
+            try:
+                daemon = DaemonProcess.start(profile, sim.endpoints, socket=tmp / "d.sock",
+                                             record_dir=tmp / "rec",
+                                             extra_args=("--log-level", "error",
+                                                         *daemon_args),
+                                             ready_timeout_s=90.0)
+                break
+            except ChildFailed:
+                # on a loaded machine one write of the activation may miss its reply
+                # window (the daemon refuses to start): start it again
+                if attempt == 2:
+                    raise
+                time.sleep(1.0)
         with daemon:
             yield sim, daemon
 
@@ -78,7 +88,8 @@ def state_of(c: DaemonClient) -> tuple[str, str, str]:
     """(lifecycle, supervisor state, status line)."""
     s = c.call("status", {"sections": ["lifecycle", "supervisor"]})
     sup = s["supervisor"]
-    return s["lifecycle"]["state"], sup["detail"]["state"], sup["status"]
+    # no supervisor state while the daemon is not active (inactive, fault): "none"
+    return s["lifecycle"]["state"], str(sup["detail"].get("state", "none")), sup["status"]
 
 
 def wait_for(c: DaemonClient, done: Callable[[str], bool], timeout_s: float,
@@ -127,9 +138,10 @@ def one_cycle(c: DaemonClient, hold_s: float, timeout_s: float) -> None:
 
 
 def _mark(c: DaemonClient) -> tuple[float, tuple[int, int]]:
-    """The daemon's clock and its loop counters (cycles, misses) now."""
-    s = c.call("status", {"sections": ["state", "loop"]})
-    return s["state"]["t_s"], (int(s["loop"]["cycles"]), int(s["loop"]["misses"]))
+    """Now on the daemon's clock (CLOCK_MONOTONIC, one clock for every process of the
+    machine) and its loop counters (cycles, misses)."""
+    loop = c.call("status", {"sections": ["loop"]})["loop"]
+    return time.monotonic(), (int(loop["cycles"]), int(loop["misses"]))
 
 
 def block_figures(rec_dir: Path, spans: list[tuple[float, float]]) -> list[dict[str, Any]]:
