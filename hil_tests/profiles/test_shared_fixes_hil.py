@@ -37,3 +37,31 @@ def test_enable_after_a_fired_bus_watchdog_clears_it() -> None:
             act.close()
     finally:
         sim.close()
+
+
+def test_a_hold_with_a_servo_that_does_not_answer_holds_the_others() -> None:
+    """Was: the hold raised ("hold: 1 joint(s) not read, their goals unchanged") and the
+    daemon faulted the whole hand on one missed reply (every transient hold of a loaded
+    bus); now the servos read hold at their present position, the silent one keeps its
+    last goal, and nothing is raised."""
+    sim = SimulatedDynamixelBus(model="XM430-W350", ids=[1, 2, 3], baud=1_000_000)
+    try:
+        act = dxl_group(sim.path)
+        try:
+            act.enable()
+            act.command({"j1": Setpoint(position=1.0), "j2": Setpoint(position=1.0),
+                         "j3": Setpoint(position=1.0)})
+            time.sleep(0.3)
+            goal2 = sim.servos[2].read_item("Goal Position")
+            sim.servos[2].muted = True
+            act.hold()                                    # was: DeviceError
+            act.read(time.monotonic() + 0.5)
+            for i in (1, 3):
+                servo = sim.servos[i]
+                assert abs(servo.read_item("Goal Position")
+                           - servo.read_item("Present Position")) <= 40
+            assert sim.servos[2].read_item("Goal Position") == goal2
+        finally:
+            act.close()
+    finally:
+        sim.close()

@@ -42,7 +42,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from handctl.actuator import Fault, FaultKind, SafeState, Sample, Setpoint, check_setpoints
-from handctl.errors import DeviceError, LimitError
+from handctl.errors import LimitError
 from protocols.dynamixel.items import (
     BUS_WATCHDOG_MAX,
     BUS_WATCHDOG_UNIT_S,
@@ -262,10 +262,10 @@ class DynamixelActuators:
             servo = self._zero[rows] + self._sign[rows] * goals
             self._writer().write(servo)
             self._goals = goals
-        unread = [f for f in sample.faults if f.kind in ("timeout", "corrupt")]
-        if unread:
-            raise DeviceError(f"hold: {len(unread)} joint(s) not read, their goals unchanged: "
-                              + "; ".join(f.message for f in unread), device=self.name)
+        # Joints this read missed keep their goals: that is a hold too (they were the last
+        # commanded, at most one control step from where the joint is). Raising here made
+        # the daemon fault the whole hand on one missed reply of a loaded bus; the missed
+        # reads are reported by the reads themselves.
 
     def safe_stop(self) -> None:
         """The configured safe state: hold, or torque off on every joint."""
