@@ -115,12 +115,14 @@ def estop_phase(c: DaemonClient, door: SimulatorBackdoor, profile: str, n: int
     safe_state = c.call("status", {"sections": ["hand"]})["hand"]["safe_state"]
     bus, safe, meaning = safe_predicate(profile, safe_state)
     truth, polls, daemon_ms, reply_ms = [], [], [], []
+    skipped: list[str] = []
     for k in range(n):
         bring_back(c)
-        c.call("grasp", {})
         try:  # into the motion (pre-shape or closing), where a stop has something to stop
+            c.call("grasp", {})
             wait_for(c, lambda s: s not in ("idle",), 10.0)
-        except TimeoutError:
+        except (ApiError, TimeoutError) as exc:
+            skipped.append(str(exc)[:200])
             continue
         time.sleep(0.15)
         seen: dict[str, float] = {}
@@ -138,7 +140,8 @@ def estop_phase(c: DaemonClient, door: SimulatorBackdoor, profile: str, n: int
             polls.append(seen["poll_s"] * 1e3)
         daemon_ms.append(out["elapsed_s"] * 1e3)
     bring_back(c)
-    return {"n": len(truth), "safe_state": safe_state, "seen_on_bus": meaning,
+    return {"n": len(truth), "not_run": skipped, "safe_state": safe_state,
+            "seen_on_bus": meaning,
             "to_safe_on_bus_ms": {"p50": pct(truth, 50), "max": max(truth) if truth else None},
             "poll_ms": {"p50": pct(polls, 50)},
             "daemon_safe_stop_ms": {"p50": pct(daemon_ms, 50)},
@@ -215,7 +218,10 @@ def main(argv: list[str] | None = None) -> int:
     out: dict[str, Any] = {"profiles": {}}
     for p in names:
         t = time.monotonic()
-        out["profiles"][p] = bench_profile(p, args.seconds, args.rtt, args.estops)
+        try:
+            out["profiles"][p] = bench_profile(p, args.seconds, args.rtt, args.estops)
+        except Exception as exc:  # one profile's failure is a result, not the end of the run
+            out["profiles"][p] = {"error": f"{type(exc).__name__}: {exc}"[:500]}
         out["profiles"][p]["wall_s"] = time.monotonic() - t
     out["machine"] = {"cpus": os.cpu_count(), "load_before": load0,
                       "load_after": os.getloadavg(), "python": sys.version.split()[0]}

@@ -121,8 +121,11 @@ def bring_back(c: DaemonClient) -> None:
         wait_for(c, lambda s: s == "idle", 30.0)
 
 
-def one_cycle(c: DaemonClient, hold_s: float, timeout_s: float) -> None:
-    """grasp -> holding -> hold -> release -> idle (raises on anything else)."""
+def one_cycle(c: DaemonClient, hold_s: float, timeout_s: float,
+              before_release: Callable[[], object] | None = None) -> None:
+    """grasp -> holding -> hold -> release -> idle (raises on anything else);
+    ``before_release`` runs just before the release (srrs: the operator takes the object
+    back, ``world.catch``, or the opened hand drops it and the next grasp finds nothing)."""
     wait_for(c, lambda s: s == "idle", timeout_s)
     for _attempt in range(3):
         # an accepted request is dropped if a transient hold is in force when it would
@@ -133,6 +136,8 @@ def one_cycle(c: DaemonClient, hold_s: float, timeout_s: float) -> None:
             break
     wait_for(c, lambda s: s == "holding", timeout_s)
     time.sleep(hold_s)
+    if before_release is not None:
+        before_release()
     c.call("release", {})
     wait_for(c, lambda s: s == "idle", timeout_s, leave="holding")
 
@@ -192,6 +197,11 @@ def soak(profile: str, cycles: int, block: int, hold_s: float, timeout_s: float,
         with hand_session(profile, tmp) as (sim, daemon):
             c = daemon.client(timeout_s=30.0)
             pids = {"daemon": daemon.child.pid, "simulator": sim.child.pid}
+            # srrs: the world's operator takes the object back before each release (the
+            # seed's socket); the other worlds keep it (ruth: on its table; heidari: fixed;
+            # tum: dropped, see docs/hand_sequences.md)
+            catch = (lambda: sim.backdoor().call("world.catch")) if profile == "srrs" \
+                else None
             rss: dict[str, list[float]] = {k: [] for k in pids}
             at: list[float] = []
             failures: list[dict[str, Any]] = []
@@ -203,7 +213,7 @@ def soak(profile: str, cycles: int, block: int, hold_s: float, timeout_s: float,
                 if max_seconds is not None and time.monotonic() - t_start > max_seconds:
                     break
                 try:
-                    one_cycle(c, hold_s, timeout_s)
+                    one_cycle(c, hold_s, timeout_s, catch)
                 except (ApiError, TimeoutError) as exc:
                     failures.append({"cycle": k, "why": str(exc)[:300]})
                     bring_back(c)
