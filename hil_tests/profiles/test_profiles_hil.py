@@ -23,11 +23,11 @@ from handctl.daemon.client import ApiError
 from handctl.daemon.telemetry import read_recording
 
 #: the joint each profile's hardware fault is injected on, and the fault: a servo error
-#: bit in the servo's Shutdown mask (the profile's XM430s shut down on overheating, not on
-#: overload: 0x14; the MX-64 tendon on overload), a hung drive (tum), a mute controller
-#: (heidari)
+#: bit in the servo's Shutdown mask (the Dynamixel hands' servos ship with an Overload
+#: alert outside it, a warning since main's fix for held current-limited grasps:
+#: overheating is in it), a hung drive (tum), a mute controller (heidari)
 OVERLOAD_JOINT = {"ruth": "tendon", "srrs": "finger2", "tum": "f2_middle"}
-FAULT = {"ruth": "overload", "srrs": "overheat", "tum": "stuck", "heidari": "mute"}
+FAULT = {"ruth": "overheat", "srrs": "overheat", "tum": "stuck", "heidari": "mute"}
 
 
 @pytest.fixture(scope="module", params=PROFILES)
@@ -130,12 +130,13 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
 
 # -- a hardware fault mid-grasp ----------------------------------------------------------------
 def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -> None:
-    """Dynamixel hands: an Overload (hardware error, torque off) on a held joint -> the
-    safe state with the joint and the fault named, then the supervisor's recovery (reboot,
-    mode and torque restored). tum: a drive whose firmware hangs (``stuck``: frozen data) ->
-    the safe state naming it; ``unstick`` and a new grasp recover. heidari: the Maestro
-    has no per-servo fault to report (no feedback at all); the hardware fault it can
-    have is a controller that stops answering (``mute``), named as the bus's timeout."""
+    """Dynamixel hands: Overheating (a hardware error in the Shutdown mask: torque
+    off) on a held joint -> the safe state with the joint and the fault named, then
+    the supervisor's recovery (reboot, mode and torque restored). tum: a drive whose
+    firmware hangs (``stuck``: frozen data) -> the safe state naming it; ``unstick``
+    and a new grasp recover. heidari: the Maestro has no per-servo fault to report
+    (no feedback at all); its hardware fault is a controller that stops answering
+    (``mute``), named as the bus's timeout."""
     _backdoor(rig)
     _ready(rig)
     grasp(rig)
