@@ -33,9 +33,9 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
-from handctl.actuator import Actuators, Sample
+from handctl.actuator import Actuators, Sample, Setpoint
 from handctl.config import load_toml
-from handctl.errors import ConfigError, HandctlError
+from handctl.errors import ConfigError, DeviceError, HandctlError
 from handctl.grasp.srrs_grasp import MU_MAX, OBJECT_MASS_KG
 from handctl.hands.base import Hand, HandProfile
 from handctl.hands.dynamixel_group import joint_table, open_groups
@@ -272,10 +272,65 @@ class SrrsHand(Hand):
         return {**out, **solved}
 
 
+class GraspHold:
+    """The fingers' actuator group, whose ``hold`` holds the grasp.
+
+    The fingers run in current-based position mode, and a held object's goals lie
+    beyond the contacts (the squeeze): the adapter's hold (goal = present position)
+    takes the squeeze away and lets the object go, on every transient hold (the
+    supervisor's hold on a stale read, the daemon's hold on a loaded bus), and it
+    needs a fresh read first (a timeout there faulted the daemon). This hold re-sends
+    the last goals and Goal Currents instead: the supervisor ramps its goals, so a
+    moving finger's last goal is at most one ramp step ahead of it and it stops there;
+    a held object keeps its squeeze. Until a goal has been sent (after ``enable`` or the
+    safe state) it is the adapter's hold, whose joints not read keep their goals.
+    Everything else is the adapter's.
+    """
+
+    def __init__(self, group: Actuators) -> None:
+        self.inner = group
+        self._last: dict[str, Setpoint] = {}
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def command(self, setpoints: Mapping[str, Setpoint]) -> None:
+        self.inner.command(setpoints)
+        self._last.update(setpoints)
+
+    def hold(self) -> None:
+        if {j.name for j in self.inner.joints} <= set(self._last):
+            self.inner.command(dict(self._last))
+            return
+        self._last.clear()
+        try:
+            self.inner.hold()
+        except DeviceError as exc:
+            # the adapter holds the joints it read and leaves the others' goals unchanged,
+            # then says so: unchanged goals are this hold's meaning, and the read faults
+            # are reported by the reads themselves
+            if not str(exc.why).startswith("hold:"):
+                raise
+
+    def enable(self) -> None:
+        self._last.clear()  # enabling holds where the fingers are: no old goal applies
+        self.inner.enable()
+
+    def safe_stop(self) -> None:
+        self._last.clear()  # the safe state is the adapter's
+        self.inner.safe_stop()
+
+    def recover(self, joint: str) -> str:
+        self._last.clear()  # a rebooted servo holds where it is
+        return self.inner.recover(joint)
+
+
 def build(profile: SrrsProfile, endpoints: Mapping[str, str] | None = None) -> SrrsHand:
-    """Open the hand's bus (the profile's endpoint, or ``endpoints[bus]``)."""
+    """Open the hand's bus (the profile's endpoint, or ``endpoints[bus]``); the fingers'
+    group holds the grasp (:class:`GraspHold`)."""
     raw = profile.sections
-    groups, opened = open_groups(raw, raw.joint, JOINTS, endpoints)
+    opened_groups, opened = open_groups(raw, raw.joint, JOINTS, endpoints)
+    groups: dict[str, Actuators] = {bus: GraspHold(g) for bus, g in opened_groups.items()}
     hand = SrrsHand(groups, loop_rate_hz=raw.loop_rate_hz, safe_state=raw.safe_state,
                     profile=profile, model=profile.model, endpoints=opened)
     assert raw.grasp is not None
@@ -284,4 +339,5 @@ def build(profile: SrrsProfile, endpoints: Mapping[str, str] | None = None) -> S
     return hand
 
 
-__all__ = ["JOINTS", "SrrsHand", "SrrsProfile", "build", "load_profile", "profile_from_data"]
+__all__ = ["JOINTS", "GraspHold", "SrrsHand", "SrrsProfile", "build", "load_profile",
+           "profile_from_data"]

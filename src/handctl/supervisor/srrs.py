@@ -39,7 +39,13 @@ from handctl.supervisor.requests import RequestError
 from handctl.supervisor.sequence import SequenceSupervisor
 from handctl.supervisor.signals import Debounce, StallDetector
 from handctl.supervisor.srrs_chart import FINGERS, SrrsChart, SrrsParams
-from handctl.supervisor.srrs_plan import RotationTask, SrrsHeld, grasp_check, plan_task
+from handctl.supervisor.srrs_plan import (
+    RotationTask,
+    SegmentEnd,
+    SrrsHeld,
+    grasp_check,
+    plan_task,
+)
 
 
 class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
@@ -73,6 +79,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         self.step_index = 0
         self.offset_rad = np.zeros(3)
         self.segment_complete = False
+        self.segment_end = SegmentEnd()
         self.rotated_rad = 0.0
         self.orientation = np.eye(3)
 
@@ -185,15 +192,19 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         p = self.params
         pos = self._positions()
         cur = np.array([self.value(f, "effort") for f in FINGERS])
+        measured = np.isfinite(pos) & np.isfinite(cur)
         for i, f in enumerate(FINGERS):
-            if not self.in_contact[i] and self.stalls[i].update(
+            if measured[i] and not self.in_contact[i] and self.stalls[i].update(
                     self.t_s, pos[i], cur[i], p.contact_current_a, p.stall_tolerance_rad,
                     p.contact_dwell_s):
                 self.in_contact[i] = True
                 self.setpoint[f] = float(pos[i])  # stop this finger's ramp at its contact
-        return all(self.in_contact), {"contact": list(self.in_contact),
-                                      "current_a": cur.tolist(), "position_rad": pos.tolist(),
-                                      "threshold_a": p.contact_current_a}
+        # a read that missed a finger (a timeout) cannot give the contact angles the check
+        # is built from: the closing ends on a cycle that measured all three
+        return all(self.in_contact) and bool(measured.all()), {
+            "contact": list(self.in_contact), "measured": measured.tolist(),
+            "current_a": cur.tolist(), "position_rad": pos.tolist(),
+            "threshold_a": p.contact_current_a}
 
     @guard
     def closed_empty(self) -> tuple[bool, dict[str, Any]]:
@@ -261,6 +272,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
     def enter_rotating(self) -> None:
         self.slip_watch.reset()
         self.step_index, self.segment_complete = 0, False
+        self.segment_end.reset()
         t, held = self.task, self.held
         if t is None or held is None or self.cycle_index >= t.cycles:
             return
@@ -282,6 +294,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         path = self.task.paths[self.cycle_index] + self.offset_rad
         here = self.model.theta(self._positions())
         self.step_index = int(np.argmin(np.max(np.abs(path - here), axis=1)))
+        self.segment_end.reset()
 
     @property
     def rotate_timeout_s(self) -> float:
@@ -303,22 +316,29 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         while self.step_index < due and float(np.max(np.abs(
                 path[self.step_index + 1] - here))) <= p.max_lead_rad:
             self.step_index += 1
-        # the goal presses squeeze_rad beyond the IK contact, as while holding (mode 5)
+        # the goal presses only rotate_squeeze_rad beyond the IK contact: position control
+        # (a saturated squeeze would leave the orientation to the torque balance)
         contact = self.model.positions(path[self.step_index])
-        at_end = (self.step_index == len(path) - 1 and float(np.max(np.abs(
-            path[-1] - here))) <= p.reach_tolerance_rad)
+        at_end = self.segment_end.done(self.t_s, path, here,
+                                       self.step_index == len(path) - 1, p)
+        goal = self._squeeze_goal(contact, p.rotate_squeeze_rad)
         if at_end and self.held is not None:
             self.segment_complete = True
             self.rotated_rad += t.segments[self.cycle_index]
             self.cycle_index += 1
             self.held.contact_rad = contact.copy()
-            self.held.goal_rad = self._squeeze_goal(contact)
-        return self._fingers(self._squeeze_goal(contact), self.current_a)
+            # the rotated object is held where the IK put it (the torque-mode squeeze
+            # would let the three equal torques turn it back)
+            self.held.goal_rad = goal
+        return self._fingers(goal, max(self.current_a, p.rotate_current_a))
 
-    def _squeeze_goal(self, contact: np.ndarray) -> np.ndarray:
-        """Goals ``squeeze_rad`` beyond the contacts, within the joint limits."""
+    def _squeeze_goal(self, contact: np.ndarray, squeeze_rad: float | None = None
+                      ) -> np.ndarray:
+        """Goals ``squeeze_rad`` (default the holding squeeze) beyond the contacts, within
+        the joint limits."""
         hi = np.array([self.joint[f].upper for f in FINGERS])
-        return np.asarray(np.minimum(contact + self.params.squeeze_rad, hi))
+        extra = self.params.squeeze_rad if squeeze_rad is None else squeeze_rad
+        return np.asarray(np.minimum(contact + extra, hi))
 
     @guard
     def segment_done_more_left(self) -> tuple[bool, dict[str, Any]]:
