@@ -100,8 +100,11 @@ class Backdoor:
         try:
             text = line.decode("utf-8") if isinstance(line, bytes) else line
             request = json.loads(text)
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            reply: dict[str, Any] = {"ok": False, "error": f"not a JSON line: {_one_line(exc)}"}
+        except (ValueError, RecursionError) as exc:
+            # JSONDecodeError and UnicodeDecodeError are ValueErrors; so is an integer of
+            # more than 4300 digits; deep nesting ("[[[[...") exhausts the recursion limit.
+            why = "nested too deeply" if isinstance(exc, RecursionError) else _one_line(exc)
+            reply: dict[str, Any] = {"ok": False, "error": f"not a JSON line: {why}"}
         else:
             reply = self.handle(request)
         try:

@@ -14,6 +14,7 @@ frames) are interpreted by the devices themselves from the same parsed spec.
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -72,6 +73,9 @@ def parse_fault_spec(spec: str | None, allowed: Mapping[str, type]) -> dict[str,
             raise FaultSpecError(
                 f"bad value for fault {key!r} in --faults {spec!r}: {exc}"
             ) from exc
+        if isinstance(result[key], float) and not math.isfinite(result[key]):
+            raise FaultSpecError(f"fault {key!r} in --faults {spec!r} must be a finite number; "
+                                 f"got {value.strip()!r}")
         if kind is Probability and not 0.0 <= result[key] <= 1.0:
             raise FaultSpecError(f"fault {key!r} is a probability in [0, 1]; got {result[key]}")
     return result

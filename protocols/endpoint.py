@@ -20,12 +20,18 @@ pyserial's ``serial_for_url`` and python-can's ``INTERFACE:CHANNEL`` strings):
 Query parameters carry settings that belong to the endpoint (a baud rate
 fixed by the device, a Modbus unit id); a driver uses them where its caller
 gave no value and refuses a contradiction. Pure: no I/O here.
+
+As in a URL, the address after ``SCHEME:`` is percent-encoded where it holds
+characters of the syntax (``?``, ``%``, a space): ``unix:/tmp/my%20dir/x.sock``
+names ``/tmp/my dir/x.sock``, and printing an endpoint encodes them, so a
+printed endpoint always parses back to itself. A bare path (``/dev/ttyUSB0``) and
+a pyserial URL are taken as they are.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from urllib.parse import parse_qsl, quote, urlencode
+from urllib.parse import parse_qsl, quote, unquote, urlencode
 
 #: scheme -> what it names (for error messages and docs)
 SCHEMES: dict[str, str] = {
@@ -91,11 +97,12 @@ class Endpoint:
                 raise EndpointError(text, "expected tcp://HOST:PORT")
             body = body[2:]
             host, colon, port = body.rpartition(":")
-            if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+            if (not colon or not host or not (port.isascii() and port.isdigit())
+                    or not 0 < int(port) < 65536):
                 raise EndpointError(text, "expected tcp://HOST:PORT with PORT 1-65535")
         if not body:
             raise EndpointError(text, f"no address after {scheme}:; expected {SCHEMES[scheme]}")
-        return cls(scheme, body, params)
+        return cls(scheme, unquote(body, errors="surrogateescape"), params)
 
     # -- views ----------------------------------------------------------------------
     @property
@@ -151,9 +158,10 @@ class Endpoint:
         if self.scheme == "serial" and "://" in self.address:
             return f"serial:{self.address}"
         address = f"//{self.address}" if self.scheme == "tcp" else self.address
-        text = f"{self.scheme}:{quote(address, safe='/:@.-_~+')}"
+        # surrogateescape: a path from a non-UTF-8 command line prints as its bytes
+        text = f"{self.scheme}:{quote(address, safe='/:@.-_~+', errors='surrogateescape')}"
         if self.params:
-            text += "?" + urlencode(sorted(self.params.items()))
+            text += "?" + urlencode(sorted(self.params.items()), errors="surrogateescape")
         return text
 
 
@@ -169,7 +177,8 @@ def _params(text: str, query: str) -> dict[str, str]:
     if not query:
         return {}
     try:
-        pairs = parse_qsl(query, keep_blank_values=True, strict_parsing=True)
+        pairs = parse_qsl(query, keep_blank_values=True, strict_parsing=True,
+                          errors="surrogateescape")
     except ValueError:
         raise EndpointError(text, f"bad parameters {query!r}; expected key=value&key=value"
                             ) from None

@@ -87,18 +87,29 @@ def format_frame(msg: can.Message, timestamp_ms: int | None = None) -> str:
     return text
 
 
+def _is_hex(text: str) -> bool:
+    """Only the digits 0-9 A-F a-f (``int(x, 16)`` also takes signs, spaces, underscores and
+    non-ASCII digits, and ``bytes.fromhex`` skips spaces: a malformed line must not pass)."""
+    return all(c in _HEX_DIGITS for c in text)
+
+
+_HEX_DIGITS = frozenset("0123456789ABCDEFabcdef")
+
+
 def parse_frame(command: str) -> can.Message | None:
     """Parse a ``t``/``T``/``r``/``R`` transmit command; None if malformed."""
     kind = command[:1]
+    if kind not in ("t", "T", "r", "R"):
+        return None
     extended = kind in ("T", "R")
     remote = kind in ("r", "R")
     id_len = 8 if extended else 3
-    try:
-        arbitration_id = int(command[1:1 + id_len], 16)
-        dlc = int(command[1 + id_len], 16)
-    except (ValueError, IndexError):
+    head = command[1:2 + id_len]  # the id and the DLC digit
+    if len(head) != id_len + 1 or not _is_hex(head) or not _is_hex(command[2 + id_len:]):
         return None
-    if len(command[1:1 + id_len]) != id_len or dlc > 8:
+    arbitration_id = int(head[:-1], 16)
+    dlc = int(head[-1], 16)
+    if dlc > 8:
         return None
     if arbitration_id >= (1 << 29 if extended else 1 << 11):
         return None
@@ -110,22 +121,16 @@ def parse_frame(command: str) -> can.Message | None:
     else:
         if len(payload) != 2 * dlc:
             return None
-        try:
-            data = bytes.fromhex(payload)
-        except ValueError:
-            return None
+        data = bytes.fromhex(payload)
     return can.Message(arbitration_id=arbitration_id, is_extended_id=extended,
                        is_remote_frame=remote, dlc=dlc, data=data)
 
 
 def btr_bitrate(btr: str) -> int | None:
     """Bit rate of SJA1000 BTR0/BTR1 (``xxyy`` hex) at the 8 MHz clock; None if malformed."""
-    try:
-        btr0, btr1 = int(btr[0:2], 16), int(btr[2:4], 16)
-    except ValueError:
+    if len(btr) != 4 or not _is_hex(btr):
         return None
-    if len(btr) != 4:
-        return None
+    btr0, btr1 = int(btr[0:2], 16), int(btr[2:4], 16)
     brp = (btr0 & 0x3F) + 1
     tseg1 = (btr1 & 0x0F) + 1
     tseg2 = ((btr1 >> 4) & 0x07) + 1
@@ -343,11 +348,7 @@ class SlcanPtyAdapter:
             self.timestamps = cmd == "Z1"
             return _OK
         if head in "Mm" and len(cmd) == 9:
-            try:
-                int(cmd[1:], 16)
-            except ValueError:
-                return _ERR
-            return _OK if not self.is_open else _ERR
+            return _OK if _is_hex(cmd[1:]) and not self.is_open else _ERR
         return _ERR
 
     def stats(self) -> dict[str, int]:

@@ -146,12 +146,15 @@ def parse_object_spec(spec: str) -> ObjectSpec:
                                       f"(e.g. {_example(shape)})")
         r = values["r"]
         if shape == "sphere":
-            volume = 4.0 / 3.0 * math.pi * r ** 3
+            volume = 4.0 / 3.0 * math.pi * r * r * r  # (r ** 3 raises OverflowError)
             spec_out = ObjectSpec("sphere", radius_m=r)
         else:
             volume = math.pi * r * r * values["h"]
             spec_out = ObjectSpec("cylinder", radius_m=r, height_m=values["h"])
     mass = values.get("m", DEFAULT_DENSITY_KG_M3 * volume)
+    if not (math.isfinite(mass) and mass > 0.0):  # a solid too large or too small for floats
+        raise ObjectSpecError(f"object spec {spec!r}: its dimensions give no usable mass "
+                              f"({mass:g} kg); give the mass with m=")
     mu = values.get("mu")
     return ObjectSpec(spec_out.shape, spec_out.radius_m, spec_out.height_m, spec_out.size_m,
                       mass, mu)

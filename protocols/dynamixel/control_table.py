@@ -270,7 +270,11 @@ class ControlTable:
     def to_raw(self, name: str, value_si: float) -> int:
         """SI value → raw register value (rounded); ControlTableError if it does not fit."""
         item = self.item(name)
-        counts = round(value_si / item.scale)
+        try:
+            counts = round(value_si / item.scale)
+        except (ValueError, OverflowError, TypeError):  # NaN, infinite, 1e308 / 0.088°
+            raise ControlTableError(f"{self.model_name} {item.name}: {value_si!r} {item.unit} "
+                                    "is not a finite value in range") from None
         if item.sign_bit is not None:
             magnitude = abs(counts)
             if magnitude >= 1 << item.sign_bit:

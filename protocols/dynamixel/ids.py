@@ -35,6 +35,10 @@ def parse_ids(text: str | Iterable[int]) -> list[int]:
                 raise ValueError(f"bad servo ID {part!r} in {text!r}: use 1,2,3 or 1-3") from None
             if last < first:
                 raise ValueError(f"empty ID range {part!r} in {text!r}")
+            # Checked before expanding: "1-99999999999" must not build a huge list.
+            for i in (first, last):
+                if not 0 <= i <= MAX_SERVO_ID:
+                    raise ValueError(f"servo ID {i} outside 0..{MAX_SERVO_ID} in {part!r}")
             ids.extend(range(first, last + 1))
     if not ids:
         raise ValueError("at least one servo ID is needed")

@@ -160,6 +160,9 @@ def decode_sync_write(params: bytes) -> tuple[int, int, dict[int, bytes]]:
             "SYNC_WRITE parameters",
             f"{rest} bytes are not whole blocks of ID + {length} data bytes",
         )
+    ids = [params[p] for p in range(2, len(params), length + 1)]
+    if len(set(ids)) != len(ids):  # as in Protocol 2.0's decoder: one block per servo
+        raise ProtocolError("SYNC_WRITE parameters", f"an ID appears more than once in {ids}")
     return (
         address,
         length,

@@ -301,6 +301,11 @@ def decode_sync_write(params: bytes) -> tuple[int, int, dict[int, bytes]]:
         )
     out: dict[int, bytes] = {}
     for pos in range(4, len(params), length + 1):
+        if params[pos] in out:
+            # As BULK_READ: a block per servo. (The e-manual does not say which block a
+            # servo would take; no host sends two, so the packet is refused as malformed.)
+            raise ProtocolError("SYNC_WRITE parameters",
+                                f"ID {params[pos]} appears more than once")
         out[params[pos]] = bytes(params[pos + 1 : pos + 1 + length])
     return address, length, out
 

@@ -88,6 +88,14 @@ def _two_words(regs: Sequence[int], word_order: str) -> tuple[int, int]:
     return (first, second) if word_order == "big" else (second, first)
 
 
+def _finite(value: float) -> float:
+    """``value`` as a float; an integer too large for one becomes inf (refused by the caller)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+
+
 @dataclass(frozen=True)
 class RegisterSpec:
     """One named value: table ('input'/'holding'), 0-based address, type, register count."""
@@ -124,7 +132,7 @@ class LoadCellMap:
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        except (OSError, ValueError) as exc:  # ValueError: not UTF-8, not TOML, a huge integer
             raise RegisterMapError(str(path), f"cannot read register map: {exc}") from exc
         return cls.from_mapping(data, where=str(path))
 
@@ -152,8 +160,8 @@ class LoadCellMap:
         if word_order not in ("big", "little"):
             raise RegisterMapError(f"{where} [device] word_order",
                                    f"must be 'big' or 'little', got {word_order!r}")
-        capacity = float(need(device, "capacity_n", (int, float), "device"))
-        rate = float(need(device, "sample_rate_hz", (int, float), "device"))
+        capacity = _finite(need(device, "capacity_n", (int, float), "device"))
+        rate = _finite(need(device, "sample_rate_hz", (int, float), "device"))
         if not (capacity > 0 and math.isfinite(capacity) and rate > 0 and math.isfinite(rate)):
             raise RegisterMapError(f"{where} [device]", "capacity_n and sample_rate_hz must be > 0")
 

@@ -122,7 +122,11 @@ class OilCoefficients:
             value = data[key]
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise CoefficientError(key, f"must be a number, got {value!r}")
-            values[key] = float(value)
+            try:
+                values[key] = float(value)
+            except OverflowError:  # a TOML integer of hundreds of digits
+                raise CoefficientError(key, f"must be finite, got an integer of "
+                                       f"{int(value).bit_length()} bits") from None
         return cls(**values)
 
     def to_mapping(self) -> dict[str, float]:

@@ -31,8 +31,11 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(str(p), "", "file not found") from exc
     except OSError as exc:
         raise ConfigError(str(p), "", f"cannot read: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(str(p), "", f"not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(str(p), "", f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+                                      f"offset {exc.start}): TOML files are UTF-8") from None
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
+        raise ConfigError(str(p), "", f"not valid TOML: {exc}") from None
 
 
 def decode(path: str | Path, data: Any, schema: type[T]) -> T:

@@ -18,7 +18,12 @@ A malformed frame from the interface (python-can's slcan parser raises
 ``ValueError: non-hexadecimal number found in fromhex()`` on a cut line) is a
 *counted, reported bus error*, not an exception: :meth:`CanBus.recv` returns
 None for it and counts it in :attr:`CanBus.bus_errors` (the last reason in
-:attr:`CanBus.last_bus_error`). The slcan adapter's overrun flag (frames the
+:attr:`CanBus.last_bus_error`). Every frame line is checked against the LAWICEL
+format first (:func:`slcan_frame_line_ok`), because python-can's parser also
+*accepts* many malformed lines: a line cut after two of its seven data bytes
+became a frame with DLC 7 and two bytes, signs and spaces pass ``int(x, 16)``.
+The drive nodes speak classic CAN, so CAN FD lines (``d``/``D``/``b``/``B``) and
+CANdapter's ``x`` are malformed here too. The slcan adapter's overrun flag (frames the
 adapter dropped because the host read too slowly) is polled once a second
 and counted in :attr:`CanBus.adapter_overruns`.
 
@@ -64,6 +69,28 @@ SLCAN_FLAG_OVERRUN = 0x08
 log = logging.getLogger(__name__)
 
 
+_HEX_DIGITS = frozenset("0123456789ABCDEFabcdef")
+#: first characters python-can's slcan reader takes for a frame
+_FRAME_KINDS = frozenset("tTrRdDbBx")
+
+
+def slcan_frame_line_ok(line: str) -> bool:
+    """True for a well-formed LAWICEL frame line, ``\r`` included: ``tIIIL`` + 2·L hex
+    digits (id < 0x800), ``TIIIIIIIIL`` + data (id < 2^29), ``rIIIL`` / ``RIIIIIIIIL``;
+    L = 0..8; an adapter in time-stamp mode adds four hex digits."""
+    if not line.endswith("\r") or line[:1] not in ("t", "T", "r", "R"):
+        return False
+    body = line[1:-1]
+    width = 8 if line[0] in "TR" else 3
+    if len(body) < width + 1 or not all(c in _HEX_DIGITS for c in body):
+        return False
+    dlc = body[width]
+    if dlc not in "012345678" or int(body[:width], 16) >= (1 << (29 if width == 8 else 11)):
+        return False
+    data = 0 if line[0] in "rR" else 2 * int(dlc)
+    return len(body) - width - 1 in (data, data + 4)
+
+
 class ChunkedSlcanBus(slcanBus):
     """python-can's slcan interface reading the serial line in chunks (module docstring).
 
@@ -84,6 +111,14 @@ class ChunkedSlcanBus(slcanBus):
         super().__init__(*args, **kwargs)
 
     def _read(self, timeout: float | None) -> str | None:
+        line = self._read_line(timeout)
+        if line and line[0] in _FRAME_KINDS and not slcan_frame_line_ok(line):
+            self.malformed_lines += 1
+            self.last_malformed = f"malformed slcan line {line!r}"
+            return ""  # the base class makes no frame of an empty line
+        return line
+
+    def _read_line(self, timeout: float | None) -> str | None:
         if self._lines:
             return self._lines.popleft()
         port = self.serialPortOrig
@@ -269,10 +304,13 @@ class CanBus:
         """Overrun flags the slcan adapter reported (it dropped frames); 0 elsewhere."""
         return getattr(self.bus, "overruns", 0)
 
-    def _bus_error(self, why: str) -> None:
-        self.bus_errors += 1
+    def _bus_error(self, why: str, count: int = 1) -> None:
+        before = self.bus_errors
+        self.bus_errors += count
         self.last_bus_error = why
-        if self.bus_errors in (1, 10, 100, 1000) or self.bus_errors % 10000 == 0:
+        # a warning at the 1st, 10th, 100th, 1000th and every 10000th
+        marks = (1, 10, 100, 1000, (before // 10000 + 1) * 10000)
+        if any(before < mark <= self.bus_errors for mark in marks):
             log.warning("CAN bus %s: %s (%d bus errors so far)", self.spec, why,
                         self.bus_errors)
 
@@ -305,8 +343,9 @@ class CanBus:
             # A malformed frame from the interface's parser: a bus error, not a crash.
             self._bus_error(f"malformed frame from the interface ({exc})")
             return None
-        if getattr(self.bus, "malformed_lines", 0) != malformed:
-            self._bus_error(getattr(self.bus, "last_malformed", "malformed frame"))
+        skipped = getattr(self.bus, "malformed_lines", 0) - malformed
+        if skipped:  # one recv may pass several malformed lines
+            self._bus_error(getattr(self.bus, "last_malformed", "malformed frame"), skipped)
         if msg is not None:
             if msg.is_error_frame:
                 self.note_error_frame(msg)
