@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
 import os
 import platform
 import random
@@ -58,6 +59,9 @@ def fuzz_one(name: str, inputs: int, seed: int, hang_s: float,
         limit = int(memory_gb * 2**30)
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     signal.signal(signal.SIGALRM, _alarm)
+    # The parsers log what they refuse (a warning per bus error, a traceback per backdoor
+    # op that raised): across 10⁶ inputs that is noise; the counts are the output.
+    logging.disable(logging.CRITICAL)
     entry = HARNESSES[name]
     harness = entry.harness
     rng = random.Random(f"{seed}:{name}")
@@ -96,6 +100,9 @@ def fuzz_one(name: str, inputs: int, seed: int, hang_s: float,
     finally:
         close_rigs()
     out = tally.as_dict()
+    if entry.unit != "case":  # the worst time is that of a whole case of several inputs
+        out["worst_ms_per_case"] = out.pop("worst_ms_per_input")
+        out["worst_case"] = out.pop("worst_input")
     out["covers"] = harness.covers
     out["input_unit"] = entry.unit
     out["seconds"] = round(time.perf_counter() - started, 1)

@@ -231,7 +231,8 @@ def split_fast_body(
     CRC is relied on, as the e-manual allows. Without, the layout is inferred
     from the running CRCs: a scan for the first position where the running CRC
     matches the next two bytes ends each entry; equal blocks are the fallback.
-    Returns None if no layout fits.
+    Returns None if no layout fits, or if an entry names an ID no servo has
+    (above 252: a packet whose CRC matched by chance).
     """
     body_end = len(packet)
     if lengths is not None:
@@ -244,8 +245,8 @@ def split_fast_body(
                 FastStatusEntry(packet[pos + 1], packet[pos], packet[pos + 2 : pos + 2 + n])
             )
             pos += n + 4
-        return tuple(entries)
-    found = _split_greedy(packet)
+        return _servo_ids(tuple(entries))
+    found = _servo_ids(_split_greedy(packet))
     if found is not None:
         return found
     # A false running-CRC match can derail the greedy scan; equal blocks (fast
@@ -254,10 +255,18 @@ def split_fast_body(
     span = body_end - 8
     for block in range(4, span):
         if span % block == 0:
-            found = _split_equal(packet, block)
+            found = _servo_ids(_split_equal(packet, block))
             if found is not None:
                 return found
     return None
+
+
+def _servo_ids(entries: tuple[FastStatusEntry, ...] | None
+               ) -> tuple[FastStatusEntry, ...] | None:
+    """``entries`` if every one names a servo ID (0..252), else None."""
+    if entries is None or any(e.id > MAX_ID for e in entries):
+        return None
+    return entries
 
 
 def _split_equal(packet: bytes, block: int) -> tuple[FastStatusEntry, ...] | None:

@@ -121,3 +121,37 @@ def test_crafted_long_lengths_fed_byte_by_byte_still_yield_the_next_packet(
     assert report.ok, report.summary()
     if protocol == 2:
         assert report.withheld == 0 and report.collisions == 0
+
+
+def _fast_reply_bytes(entries: list[tuple[int, int, bytes]]) -> bytes:
+    """A fast sync read reply built by hand (FastStatusPacket refuses IDs above 252)."""
+    from fuzz_harness.dxl_stream import crc16_reference
+
+    length = 1 + sum(len(d) + 4 for _, _, d in entries)
+    out = bytearray(p2.HEADER + bytes((0xFE, length & 0xFF, length >> 8, 0x55)))
+    for servo, error, data in entries:
+        out += bytes((error, servo)) + data
+        crc = crc16_reference(bytes(out))  # the running CRC over everything before it
+        out += bytes((crc & 0xFF, crc >> 8))
+    return bytes(out)
+
+
+def test_a_fast_reply_naming_a_servo_id_above_252_is_discarded_not_emitted() -> None:
+    """Found by the fuzz run (after ~10⁵ inputs, a CRC that matched by chance): the parser
+    emitted a FastStatusPacket with an entry of ID 253, which no servo can have (its own
+    encoder refuses it)."""
+    from protocols.dynamixel.parser2 import Protocol2Parser
+    from protocols.dynamixel.stream import Discarded, DiscardReason
+
+    bad = _fast_reply_bytes([(1, 0, b"\x01\x02"), (253, 0, b"\x03\x04")])
+    good = p2.StatusPacket(2, 0, b"\x05").encode()
+    for lengths in (None, [2, 2]):
+        parser = Protocol2Parser()
+        if lengths:
+            parser.expect_fast(lengths)
+        events = parser.feed(bad + good)
+        assert events == [Discarded(bad, DiscardReason.FAST_LAYOUT, 0xFE, 0x55),
+                          p2.StatusPacket(2, 0, b"\x05")]
+    report = check_stream(StreamCase(2, (Piece(bad), Piece(good, p2.StatusPacket(2, 0, b"\x05"))),
+                                     (len(bad) + len(good),)))
+    assert report.ok, report.summary()

@@ -139,7 +139,11 @@ def check_stream(case: StreamCase) -> Report:
         if isinstance(event, Echo):
             report.problems.append("an Echo event though no echo was expected")
             return report
-        raw_expected = _encode(event)
+        try:
+            raw_expected = _encode(event)
+        except Exception as exc:  # a packet its own encoder refuses (an ID out of range)
+            report.bad_checksum.append(f"{event!r} at offset {pos}: {exception_text(exc)}")
+            return report
         raw = stream[pos:pos + len(raw_expected)]
         tail = 2 if case.protocol == 2 else 1  # CRC or checksum bytes, checked below
         if len(raw) != len(raw_expected) or raw[:-tail] != raw_expected[:-tail]:
