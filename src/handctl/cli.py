@@ -46,16 +46,19 @@ def usage() -> str:
 def main(argv: list[str] | None = None) -> int:
     """Dispatch to the command module named by the first argument."""
     args = sys.argv[1:] if argv is None else argv
-    if not args or args[0] in ("-h", "--help"):
+    if args[:1] in (["-h"], ["--help"]):
         print(usage())
-        return 0 if args else 2
-    if args[0] == "--version":
+        return 0
+    if args[:1] == ["--version"]:
         print(version())
         return 0
-    name, rest = args[0], args[1:]
-    if name not in COMMANDS:
-        print(f"handctl: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+    if not args or args[0] not in COMMANDS:
+        # one line, like every usage error (README "Conventions"); --help lists the commands
+        what = f"unknown command {args[0]!r}" if args else "no command given"
+        print(f"handctl: {what}; choose from {', '.join(COMMANDS)} (see --help)",
+              file=sys.stderr)
         return 2
+    name, rest = args[0], args[1:]
     module = importlib.import_module(COMMANDS[name][0])
     result: int = module.main(rest, prog=f"handctl {name}")
     return result

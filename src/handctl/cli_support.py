@@ -59,7 +59,8 @@ def run(prog: str, body: Callable[[], int]) -> int:
     """Run a command body; handctl errors become one line and their exit status.
 
     :class:`UsageError` and :class:`ConfigError` exit 2; every other
-    :class:`HandctlError` (devices, transports, fits) exits 1; Ctrl-C exits 130.
+    :class:`HandctlError` (devices, transports, fits) and an ``OSError`` (a file that
+    could not be written after all) exit 1; Ctrl-C exits 130.
     """
     try:
         return body()
@@ -76,6 +77,11 @@ def run(prog: str, body: Callable[[], int]) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return EXIT_OK
+    except OSError as exc:
+        # A file that could not be written or read after the checks at parse time (the
+        # disk filled, a directory vanished): a runtime failure, said in one line.
+        where = f"{exc.filename}: " if exc.filename else ""
+        return fail(prog, f"{where}{exc.strerror or exc}", EXIT_FAILURE)
 
 
 # -- option types (argparse ``type=``): refuse by name, at parse time ---------------------
@@ -159,16 +165,32 @@ def float_list(text: str, *, minimum: int = 1) -> list[float]:
     return [_number(p, float, "comma-separated finite numbers") for p in parts]
 
 
-def output_dir(text: str) -> Path:
-    """A directory we can write into (created if missing); checked at parse time."""
-    path = Path(text)
+def _probe_writable(directory: Path) -> str | None:
+    """Why no file can be created in ``directory`` (None: one can). A temporary file is
+    created and removed: permission bits alone do not tell (root passes every access()
+    check, yet cannot create files in /proc or on a read-only mount)."""
+    import tempfile
+
     try:
-        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".handctl-probe-"):
+            return None
     except OSError as exc:
+        return exc.strerror or str(exc)
+
+
+def output_dir(text: str) -> Path:
+    """A directory we can write into, checked at parse time; a missing one is created by
+    the command when it writes (so a refused command line leaves nothing behind)."""
+    path = Path(text)
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
         raise argparse.ArgumentTypeError(f"cannot create directory {text!r}: "
-                                         f"{exc.strerror or exc}") from None
-    if not path.is_dir() or not os.access(path, os.W_OK | os.X_OK):
-        raise argparse.ArgumentTypeError(f"directory {text!r} is not writable")
+                                         f"{str(existing)!r} is not a directory")
+    why = _probe_writable(existing)
+    if why is not None:
+        raise argparse.ArgumentTypeError(f"directory {text!r} is not writable: {why}")
     return path
 
 
@@ -180,9 +202,36 @@ def output_file(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text!r} is a directory, expected a file path")
     if not parent.is_dir():
         raise argparse.ArgumentTypeError(f"directory {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise argparse.ArgumentTypeError(f"directory {str(parent)!r} is not writable")
+    why = _probe_writable(parent)
+    if why is not None:
+        raise argparse.ArgumentTypeError(f"cannot write {text!r}: {why}")
     return path
+
+
+def serial_port(text: str) -> str:
+    """A serial device path or ``serial:`` endpoint (``serial:/dev/pts/5?baud=1000000``)."""
+    from protocols.endpoint import Endpoint, EndpointError
+
+    try:
+        endpoint = Endpoint.parse(text)
+    except EndpointError as exc:
+        raise argparse.ArgumentTypeError(exc.why) from None
+    if endpoint.scheme != "serial":
+        raise argparse.ArgumentTypeError(f"{text!r} is a {endpoint.scheme}: endpoint, expected a "
+                                         "serial port (/dev/ttyUSB0 or serial:/dev/ttyUSB0)")
+    return text
+
+
+def endpoint_setting(endpoint: str, key: str, given: int | None, default: int,
+                     option: str) -> int:
+    """The value of setting ``key`` (``baud``): the option's, else the endpoint's, else the
+    default; a contradiction between the two is a :class:`UsageError` naming the option."""
+    from protocols.endpoint import Endpoint, EndpointError
+
+    try:
+        return Endpoint.parse(endpoint).setting(key, given, default)
+    except EndpointError as exc:
+        raise UsageError(f"argument {option}: {exc.why}") from None
 
 
 def input_file(text: str) -> Path:

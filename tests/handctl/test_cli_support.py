@@ -55,7 +55,11 @@ def test_output_dir_refuses_an_unwritable_place(tmp_path) -> None:
     blocker.write_text("")
     with pytest.raises(argparse.ArgumentTypeError, match="cannot create directory"):
         output_dir(str(blocker / "sub"))
-    assert output_dir(str(tmp_path / "new")).is_dir()
+    # a missing directory is accepted but not created at parse time: the command creates
+    # it when it writes, so a command line refused for another option leaves nothing
+    new = output_dir(str(tmp_path / "new" / "deeper"))
+    assert new == tmp_path / "new" / "deeper" and not (tmp_path / "new").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]  # the probe is removed
 
 
 @pytest.mark.parametrize(("error", "status"), [

@@ -28,15 +28,15 @@ ANALYSES: dict[str, tuple[str, str]] = {
 
 def main(argv: list[str], prog: str = "handctl analyze") -> int:
     """Dispatch to the chosen analysis."""
-    if not argv or argv[0] in ("-h", "--help"):
+    if argv[:1] in (["-h"], ["--help"]):
         print(f"usage: {prog} ANALYSIS [ARGS...]\n\nanalyses:")
         for name, (_, text) in ANALYSES.items():
             print(f"  {name:<15} {text}")
-        return 0 if argv else 2
+        return 0
+    if not argv or argv[0] not in ANALYSES:
+        what = f"unknown analysis {argv[0]!r}" if argv else "no analysis given"
+        return fail(prog, f"{what}; choose from {', '.join(ANALYSES)} (see --help)", EXIT_USAGE)
     name = argv[0]
-    if name not in ANALYSES:
-        return fail(prog, f"unknown analysis {name!r}; choose from {', '.join(ANALYSES)}",
-                    EXIT_USAGE)
     module = importlib.import_module(ANALYSES[name][0])
     result: int = module.main(argv[1:], prog=f"{prog} {name}")
     return result

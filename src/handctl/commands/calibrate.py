@@ -68,6 +68,28 @@ from handctl.transports.can_bus import CanBus
 DEFAULT_PROFILE = Path("configs/tum.toml")
 
 
+def _can_spec(text: str) -> str:
+    """``INTERFACE:CHANNEL`` a CanBus opens (checked here, so a typo is a usage error)."""
+    from handctl.transports.can_bus import BusSpec, CanOpenError
+
+    try:
+        BusSpec.parse(text)
+    except CanOpenError as exc:
+        raise argparse.ArgumentTypeError(exc.why) from None
+    return text
+
+
+def _modbus_url(text: str) -> str:
+    """``tcp://HOST:PORT[?unit=N]`` of the load cell (checked here, as --can)."""
+    from handctl.drivers.loadcell import LoadCellError, parse_modbus_url
+
+    try:
+        parse_modbus_url(text)
+    except LoadCellError as exc:
+        raise argparse.ArgumentTypeError(exc.why) from None
+    return text
+
+
 def _fraction(text: str) -> float:
     value = positive_float(text)
     if value >= 1.0:
@@ -81,11 +103,12 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                                "(docs/hydraulic_calibration.md).")
     sub = parser.add_subparsers(dest="what", required=True, parser_class=ArgumentParser)
     oil = sub.add_parser("oil", help="fit k1..k4, F_R0, c of one hydraulic drive")
-    oil.add_argument("--can", help="CAN bus INTERFACE:CHANNEL (slcan:/dev/ttyACM0, "
-                                   "socketcan:can0, virtual:NAME)")
+    oil.add_argument("--can", type=_can_spec, help="CAN bus INTERFACE:CHANNEL (slcan:/dev/"
+                                                   "ttyACM0, socketcan:can0, virtual:NAME)")
     oil.add_argument("--node", type=int_range(1, 127), required=True,
                      help="CAN node id of the drive (1..127)")
-    oil.add_argument("--loadcell", help="load-cell transmitter, tcp://HOST:PORT[?unit=N]")
+    oil.add_argument("--loadcell", type=_modbus_url,
+                     help="load-cell transmitter, tcp://HOST:PORT[?unit=N]")
     oil.add_argument("--sim", action="store_true",
                      help="start the simulator (python -m firmware_sim hydraulic) and use it")
     oil.add_argument("--profile", type=input_file, default=DEFAULT_PROFILE,
@@ -178,6 +201,13 @@ def _calibrate(args: argparse.Namespace) -> int:
         return _report(result, drive_name, args.profile, args.json)
     if not args.sim and (not args.can or not args.loadcell):
         raise UsageError("give --can and --loadcell (or --sim)")
+    if args.can and not args.sim:
+        from handctl.transports.can_bus import BusSpec
+
+        announced = BusSpec.parse(args.can).bitrate_bps
+        if announced is not None and announced != profile.can.bitrate_bps:
+            raise UsageError(f"argument --can: the endpoint says bitrate={announced}, the "
+                             f"profile's bus runs at {profile.can.bitrate_bps}")
     plan = _plan(args, profile)
     err = sys.stderr
     n_bars = 1 + max(s.bar_position for s in plan.setups)

@@ -30,6 +30,7 @@ from handctl.cli_support import (
     ArgumentParser,
     UsageError,
     add_json_flag,
+    endpoint_setting,
     finite_float,
     int_range,
     nonnegative_float,
@@ -37,6 +38,7 @@ from handctl.cli_support import (
     positive_float,
     positive_int,
     print_json,
+    serial_port,
 )
 from handctl.cli_support import run as cli_run
 from handctl.drivers.dynamixel import DynamixelBus, DynamixelError, HardwareError, PingResult
@@ -46,11 +48,14 @@ from protocols.dynamixel.control_table import ControlTable
 from protocols.dynamixel.errors import ControlTableError
 from protocols.dynamixel.ids import MAX_SERVO_ID
 from protocols.dynamixel.ids import parse_ids as parse_id_list
+from protocols.endpoint import Endpoint
 
 MONITOR_ITEMS = ("Present Position", "Present Velocity", "Present Current",
                  "Present Input Voltage", "Present Temperature")
 
 servo_id = int_range(0, MAX_SERVO_ID)
+#: A servo out of the box (e-manual): 57600 bps.
+DEFAULT_BAUD = 57600
 
 
 def parse_ids(text: str) -> list[int]:
@@ -67,8 +72,10 @@ def _parser(prog: str) -> ArgumentParser:
                                 parser_class=ArgumentParser)
 
     def bus_args(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--port", required=True, help="serial port, endpoint or pyserial URL")
-        p.add_argument("--baud", type=positive_int, default=57600, help="bit/s (default 57600)")
+        p.add_argument("--port", type=serial_port, required=True,
+                       help="serial port, endpoint or pyserial URL")
+        p.add_argument("--baud", type=positive_int, default=None,
+                       help=f"bit/s (default: the endpoint's, else {DEFAULT_BAUD})")
         p.add_argument("--protocol", type=int, choices=(1, 2), default=2)
         p.add_argument("--echo", action="store_true",
                        help="the adapter echoes our bytes (half-duplex without tristate buffer)")
@@ -151,11 +158,14 @@ def _scan(args: argparse.Namespace) -> int:
     def progress(baud: int, protocol: int) -> None:
         print(f"scanning {args.port} at {baud} bps, protocol {protocol}.0 ...", file=sys.stderr)
 
+    # Progress goes to a terminal only (the handctl convention, cli_support.progress).
+    show = None if args.json or not sys.stderr.isatty() else progress
+
     t0 = time.monotonic()
     found = [_found(f.servo, f.baud, f.protocol)
              for f in discover(args.port, bauds=bauds, protocols=protocols, ids=args.ids,
                                max_id=args.max_id, host_latency_s=args.host_latency_ms / 1000.0,
-                               progress=None if args.json else progress)]
+                               progress=show)]
     if args.json:
         print_json({"port": args.port, "servos": found,
                     "seconds": round(time.monotonic() - t0, 3)})
@@ -277,6 +287,11 @@ def main(argv: list[str], prog: str = "handctl dxl") -> int:
     args = _parser(prog).parse_args(argv)
 
     def body() -> int:
+        if getattr(args, "port", None) is not None:
+            args.baud = endpoint_setting(args.port, "baud", args.baud, DEFAULT_BAUD, "--baud")
+            if getattr(args, "all_bauds", False) and "baud" in Endpoint.parse(args.port).params:
+                raise UsageError(f"argument --all-bauds: the endpoint {args.port} fixes the "
+                                 "baud rate")
         try:
             return run(args)
         except HardwareError as exc:

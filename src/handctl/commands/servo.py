@@ -50,6 +50,8 @@ from handctl.errors import ConfigError, LimitError
 from protocols.servo_pwm.maestro import ACCELERATION_MAX, SPEED_MAX
 
 Ask = Callable[[str], str]
+#: The Maestro's serial baud without an endpoint saying otherwise (the driver's default).
+DEFAULT_BAUD = 9600
 NO_SHAFT = "hobby servos report no shaft position: this is the commanded output pulse"
 
 
@@ -89,7 +91,7 @@ def out_file_type(text: str) -> Path:
 
 # -- parser -----------------------------------------------------------------------------
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--port", required=True,
+    p.add_argument("--port", type=cs.serial_port, required=True,
                    help="Maestro command port: /dev/ttyACM0 or serial:/dev/pts/N?baud=9600")
     p.add_argument("--baud", type=cs.positive_int, default=None,
                    help="baud rate (default: the endpoint's, else 9600)")
@@ -183,7 +185,9 @@ def _open(args: argparse.Namespace) -> Maestro:
         if section is None:
             section = calibration_section(load_toml(args.calibration))
         calibration = load_calibrations(args.calibration, section)
-    return Maestro(args.port, args.baud, args.device_number, args.protocol, args.crc,
+    # a --baud that contradicts the endpoint's ?baud= is the user's to fix: exit 2
+    baud = cs.endpoint_setting(args.port, "baud", args.baud, DEFAULT_BAUD, "--baud")
+    return Maestro(args.port, baud, args.device_number, args.protocol, args.crc,
                    calibration, channels=args.channels, timeout_s=args.timeout_s)
 
 
