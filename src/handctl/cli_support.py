@@ -148,6 +148,23 @@ def nonnegative_float(text: str) -> float:
     return value
 
 
+def float_range(low: float, high: float, *, include_low: bool = True,
+                unit: str = "") -> Callable[[str], float]:
+    """A finite number in ``low..high`` (``include_low=False``: above ``low``). For times and
+    rates a bound is needed: ``time.sleep(1e308)`` and ``select(..., 1e308)`` raise."""
+    shown = f"{low:g}..{high:g}{' ' + unit if unit else ''}"
+    opening = "" if include_low else "above "
+
+    def parse(text: str) -> float:
+        value = _number(text, float, f"a number {shown}")
+        if not (low <= value if include_low else low < value) or value > high:
+            raise argparse.ArgumentTypeError(f"must be {opening}{low:g} and at most "
+                                             f"{high:g}{' ' + unit if unit else ''}, got {text!r}")
+        return value
+    parse.__name__ = f"number {shown}"
+    return parse
+
+
 def probability(text: str) -> float:
     """A number in [0, 1]."""
     value = _number(text, float, "a probability 0..1")

@@ -32,16 +32,21 @@ from handctl.cli_support import (
     add_json_flag,
     endpoint_setting,
     finite_float,
+    float_range,
     int_range,
-    nonnegative_float,
     nonnegative_int,
-    positive_float,
     positive_int,
     print_json,
     serial_port,
 )
 from handctl.cli_support import run as cli_run
-from handctl.drivers.dynamixel import DynamixelBus, DynamixelError, HardwareError, PingResult
+from handctl.drivers.dynamixel import (
+    DynamixelBus,
+    DynamixelError,
+    HardwareError,
+    PingResult,
+    UnsupportedError,
+)
 from handctl.drivers.dynamixel.discovery import discover
 from handctl.errors import LimitError
 from protocols.dynamixel.control_table import ControlTable
@@ -79,9 +84,9 @@ def _parser(prog: str) -> ArgumentParser:
         p.add_argument("--protocol", type=int, choices=(1, 2), default=2)
         p.add_argument("--echo", action="store_true",
                        help="the adapter echoes our bytes (half-duplex without tristate buffer)")
-        p.add_argument("--host-latency-ms", type=nonnegative_float, default=20.0,
+        p.add_argument("--host-latency-ms", type=float_range(0, 60_000, unit="ms"), default=20.0,
                        help="USB/OS latency added to every timeout (FTDI default timer: 16 ms)")
-        p.add_argument("--return-delay-us", type=nonnegative_float, default=500.0,
+        p.add_argument("--return-delay-us", type=float_range(0, 1e6, unit="µs"), default=500.0,
                        help="servo Return Delay Time assumed for timeouts (default 500)")
         p.add_argument("--retries", type=nonnegative_int, default=2)
         p.add_argument("--status-return-level", type=int, choices=(0, 1, 2), default=2,
@@ -114,7 +119,8 @@ def _parser(prog: str) -> ArgumentParser:
     p = sub.add_parser("monitor", help="print present state of servos at a fixed rate")
     bus_args(p)
     p.add_argument("--ids", type=parse_ids, required=True)
-    p.add_argument("--rate", type=positive_float, default=10.0, help="lines per second")
+    p.add_argument("--rate", type=float_range(1 / 86400, 10_000, include_low=True, unit="Hz"),
+                   default=10.0, help="lines per second (one a day .. 10000)")
     p.add_argument("--count", type=nonnegative_int, default=0,
                    help="stop after N samples (0 = until Ctrl-C)")
     add_json_flag(p)
@@ -302,6 +308,10 @@ def main(argv: list[str], prog: str = "handctl dxl") -> int:
                 from exc
         except LimitError as exc:
             raise UsageError(str(exc)) from exc  # a value the user gave is outside its limits
+        except UnsupportedError as exc:
+            # what the servos cannot answer (--status-return-level 0, Protocol 1.0's missing
+            # instructions) is refused before anything is sent: the command line's to fix
+            raise UsageError(str(exc)) from exc
         except (KeyError, ControlTableError) as exc:
             message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
             raise UsageError(message) from exc

@@ -52,6 +52,10 @@ from protocols.servo_pwm.maestro import ACCELERATION_MAX, SPEED_MAX
 Ask = Callable[[str], str]
 #: The Maestro's serial baud without an endpoint saying otherwise (the driver's default).
 DEFAULT_BAUD = 9600
+#: Time at each sweep step or calibration point, s (an hour at most: time.sleep refuses 1e308).
+DWELL = cs.float_range(0, 3600, unit="s")
+#: Steps a sweep may take (``--step 1e-9`` over 200 µs would be 2·10¹¹ targets).
+MAX_SWEEP_STEPS = 10_000
 NO_SHAFT = "hobby servos report no shaft position: this is the commanded output pulse"
 
 
@@ -101,8 +105,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--crc", action="store_true", help="the Maestro has CRC enabled")
     p.add_argument("--channels", type=int, choices=(6, 12, 18, 24), default=None,
                    help="the board's channel count (6 = Micro Maestro); default: unknown")
-    p.add_argument("--timeout-s", type=cs.positive_float, default=0.5,
-                   help="reply timeout, s (0.5)")
+    p.add_argument("--timeout-s", type=cs.float_range(0, 3600, include_low=False, unit="s"),
+                   default=0.5, help="reply timeout, s (0.5)")
     p.add_argument("--calibration", type=cs.input_file, default=None,
                    help="calibration file or hand profile with [[servo]] tables")
     p.add_argument("--section", default=None,
@@ -129,7 +133,8 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("--accel", type=accel, default=None,
                    help="acceleration limit, (0.25 µs)/(10 ms)/(80 ms)")
     p.add_argument("--wait", action="store_true", help="wait until the output stops ramping")
-    p.add_argument("--wait-timeout-s", type=cs.positive_float, default=30.0)
+    p.add_argument("--wait-timeout-s", type=cs.float_range(0, 86400, include_low=False, unit="s"),
+                   default=30.0, help="--wait: give up after this long, s (30)")
     p = sub.add_parser("get", help="print the output pulse of channels (not the shaft)")
     _common(p)
     p.add_argument("channels_read", metavar="channel", type=channel_type, nargs="+")
@@ -147,8 +152,7 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("--to", dest="stop", type=cs.finite_float, required=True)
     p.add_argument("--step", type=cs.positive_float, default=50.0,
                    help="step, µs (or ° with --deg)")
-    p.add_argument("--dwell-s", type=cs.nonnegative_float, default=0.5,
-                   help="time at each step, s")
+    p.add_argument("--dwell-s", type=DWELL, default=0.5, help="time at each step, s")
     p.add_argument("--cycles", type=cs.positive_int, default=1, help="there-and-back cycles")
     p.add_argument("--deg", action="store_true", help="values are calibrated angles")
     p.add_argument("--speed", type=speed, default=None, help="speed limit during the sweep")
@@ -170,7 +174,7 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
                    help="pulse limit (default: points)")
     p.add_argument("--max-us", type=cs.positive_float, default=None,
                    help="pulse limit (default: points)")
-    p.add_argument("--dwell-s", type=cs.nonnegative_float, default=0.5,
+    p.add_argument("--dwell-s", type=DWELL, default=0.5,
                    help="--points: time at each point so it can be checked, s")
     p.add_argument("--start-us", type=cs.positive_float, default=1500.0,
                    help="--angles: first pulse, µs")
@@ -196,6 +200,10 @@ def main(argv: Sequence[str], prog: str = "handctl servo", ask: Ask = input) -> 
     args = build_parser(prog).parse_args(list(argv))
 
     def body() -> int:
+        if args.action == "sweep" and abs(args.stop - args.start) / args.step > MAX_SWEEP_STEPS:
+            raise UsageError(f"argument --step: {args.step:g} from {args.start:g} to "
+                             f"{args.stop:g} is {abs(args.stop - args.start) / args.step:.3g} "
+                             f"steps; at most {MAX_SWEEP_STEPS}")
         try:
             with _open(args) as maestro:
                 return ACTIONS[args.action](maestro, args, ask)
@@ -343,13 +351,18 @@ def _calibrate(maestro: Maestro, args: argparse.Namespace, ask: Ask) -> int:
         points = _jog(maestro, args, ask)
     cal = ServoCalibration.from_points(points, min_pulse_us=args.min_us, max_pulse_us=args.max_us,
                                        name=args.name)
+    # The Maestro must have taken the pulses (no error, an answer at all) before the file
+    # records them: a calibration it never showed is not written.
+    status = _after_command(maestro, args.channel, "calibration (nothing written)")
+    if status:
+        return status
     section = save_calibration(args.out, args.channel, cal, header=_HEADER,
                                check=_profile_check(args.out))
     where = f"[[{section}.servo]]" if section else "[[servo]]"
     print(f"wrote channel {args.channel} ({len(points)} points, {cal.min_angle_deg:.1f}° to "
           f"{cal.max_angle_deg:.1f}°, {cal.min_pulse_us:.0f}-{cal.max_pulse_us:.0f} µs) "
           f"to {where} of {args.out}")
-    return _after_command(maestro, args.channel, "calibration")
+    return 0
 
 
 _HEADER = ("servo calibration written by handctl servo calibrate\n"

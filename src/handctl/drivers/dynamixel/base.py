@@ -192,7 +192,9 @@ class BusBase:
             return None
         item = table.item("Hardware Error Status")
         try:
-            reply = self.link.exchange(self.requests.read(servo_id, item.address, item.size))[0]
+            with self._supported(servo_id):
+                request = self.requests.read(servo_id, item.address, item.size)
+            reply = self.link.exchange(request)[0]
         except DynamixelError:
             return None
         if len(reply.data) != item.size:
@@ -259,7 +261,9 @@ class BusBase:
             firmware: int | None = reply.data[2]
         else:
             what = f"READ Model Number of {servo_id}"
-            reply = self.link.exchange(self.requests.read(servo_id, 0, 2))[0]
+            with self._supported(servo_id):
+                request = self.requests.read(servo_id, 0, 2)
+            reply = self.link.exchange(request)[0]
             self._check_status(reply, what, writing=False)
             if len(reply.data) != 2:
                 raise CorruptPacketError(servo_id, f"{what} returned {len(reply.data)} bytes",

@@ -62,7 +62,8 @@ class DynamixelBus(GroupAccess, AbstractContextManager["DynamixelBus"]):
     # ------------------------------------------------------------ single-servo access
     def read_raw(self, servo_id: int, address: int, length: int) -> bytes:
         """READ ``length`` bytes at ``address``."""
-        request = self.requests.read(servo_id, address, length)
+        with self._supported(servo_id):  # Status Return Level 0: the servos answer PING only
+            request = self.requests.read(servo_id, address, length)
         reply = self.link.exchange(request)[0]
         self._check_status(reply, request.what, writing=False)
         if len(reply.data) != length:
@@ -121,8 +122,9 @@ class DynamixelBus(GroupAccess, AbstractContextManager["DynamixelBus"]):
         """REBOOT a servo and wait until it answers PING again."""
         with self._supported(servo_id):
             request = self.requests.reboot(servo_id)
-        reply = self.link.exchange(request, safe_to_retry=False)[0]
-        self._check_status(reply, "REBOOT", writing=False)
+        # below Status Return Level 2 the servo sends no status for a REBOOT
+        for reply in self.link.exchange(request, safe_to_retry=False):
+            self._check_status(reply, "REBOOT", writing=False)
         self._wait_for(servo_id, wait_s)
 
     def factory_reset(self, servo_id: int, mode: int = 0x02) -> None:
@@ -133,8 +135,8 @@ class DynamixelBus(GroupAccess, AbstractContextManager["DynamixelBus"]):
         """
         with self._supported(servo_id):
             request = self.requests.factory_reset(servo_id, mode)
-        reply = self.link.exchange(request, safe_to_retry=False)[0]
-        self._check_status(reply, "FACTORY_RESET", writing=False)
+        for reply in self.link.exchange(request, safe_to_retry=False):  # none below SRL 2
+            self._check_status(reply, "FACTORY_RESET", writing=False)
         self.tables.pop(servo_id, None)
 
     def reg_write(self, servo_id: int, name: str, raw: int) -> None:
