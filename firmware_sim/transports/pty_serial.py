@@ -95,6 +95,7 @@ class PtySerialEndpoint:
         self._wake_r, self._wake_w = os.pipe()
         self._lock = threading.Condition()
         self._queue: list[tuple[float, int, tuple[tuple[float, bytes], ...]]] = []
+        self._queued = 0  # bytes in _queue (kept as a count: an adapter asks per frame)
         self._seq = itertools.count()
         self._rx_wire_end = 0.0
         self._line_free = 0.0
@@ -102,6 +103,10 @@ class PtySerialEndpoint:
         self._on_receive: ReceiveCallback | None = None
         self._reader: threading.Thread | None = None
         self._writer: threading.Thread | None = None
+        #: False while the line beyond the port is cut (a cable pulled between the host's
+        #: adapter and the device): the host's bytes reach nobody (its own echo, made in the
+        #: adapter, still comes back) and the device's transmissions are lost.
+        self.connected = True
         #: Counters for tests and diagnostics.
         self.bytes_in = 0
         self.bytes_out = 0
@@ -192,6 +197,8 @@ class PtySerialEndpoint:
         line is idle in between. Instants are ``time.monotonic()`` seconds.
         Byte faults are applied per part.
         """
+        if not self.connected:
+            return
         kept = []
         for at, data in parts:
             data = self.faults.apply(data) if data else data
@@ -201,6 +208,7 @@ class PtySerialEndpoint:
             return
         with self._lock:
             heapq.heappush(self._queue, (kept[0][0], next(self._seq), tuple(kept)))
+            self._queued += sum(len(d) for _, d in kept)
             self._lock.notify_all()
 
     def _write_loop(self) -> None:
@@ -212,6 +220,7 @@ class PtySerialEndpoint:
                 if self._closed:
                     return
                 _, _, parts = heapq.heappop(self._queue)
+                self._queued -= sum(len(d) for _, d in parts)
             self._transmit(parts)
 
     def _transmit(self, parts: tuple[tuple[float, bytes], ...]) -> None:
@@ -263,7 +272,7 @@ class PtySerialEndpoint:
         """Bytes handed to :meth:`send` and not yet written to the pty (the device's
         transmit backlog; an adapter models its buffer overrun on it)."""
         with self._lock:
-            return sum(len(d) for _, _, parts in self._queue for _, d in parts)
+            return self._queued
 
     def _write_master(self, data: bytes) -> None:
         """Write all of ``data``: wait while the pty is full (the client reads slowly).
@@ -344,6 +353,8 @@ class PtySerialEndpoint:
             # The host's transmitter is wired to its own receiver: the echo
             # comes back byte by byte as it is sent, and occupies the line.
             self.send(chunk, at=begin)
+        if not self.connected:
+            return
         if not self.baud_matches():
             chunk = _garble(chunk)
         callback = self._on_receive

@@ -44,6 +44,7 @@ from handctl.errors import (
     LimitError,
 )
 from handctl.transports.serial_port import SerialPort
+from handctl.transports.transaction import FixedReply, transact
 from protocols.endpoint import Endpoint, EndpointError
 from protocols.servo_pwm.maestro import (
     ACCELERATION_MAX,
@@ -146,18 +147,16 @@ class Maestro:
             self._write(bytes((BAUD_DETECT_BYTE,)))
 
     @classmethod
-    def from_profile(cls, path: str | Path, section: str = "maestro", *,
+    def from_profile(cls, path: str | Path, section: str | None = None, *,
                      port: str | None = None, **options: Any) -> Maestro:
-        """Open the Maestro described by ``[section]`` of a hand profile (TOML).
-
-        The section's layout is :mod:`handctl.drivers.maestro_profile`'s (the one
-        ``configs/heidari.toml`` uses): port, baud, device number, framing, CRC,
-        channel count and the ``[[section.servo]]`` calibrations, validated
-        strictly; ``port`` overrides the file's, ``options`` the rest.
+        """Open the Maestro of a hand profile (TOML): its ``[bus.NAME]`` (``section``;
+        default: the profile's only Maestro bus) and the calibrations of the joints on
+        it (:mod:`handctl.drivers.maestro_profile`), validated strictly; ``port``
+        overrides the bus's endpoint, ``options`` the rest.
         """
         cfg = load_maestro_config(path, section)
         kwargs: dict[str, Any] = {"channels": cfg.channels, "multi_target": cfg.multi_target,
-                                  **options}
+                                  "timeout_s": cfg.timeout_s, **options}
         return cls(port or cfg.port, cfg.baud, cfg.device_number, cfg.protocol, cfg.crc,
                    cfg.calibrations, **kwargs)
 
@@ -214,7 +213,7 @@ class Maestro:
         except KeyError:
             raise CalibrationMissing(
                 f"channel {channel} has no calibration: load one from the hand profile "
-                "([[maestro.servo]])") from None
+                "(the [joint.NAME] table on that channel)") from None
 
     # -- commands ----------------------------------------------------------------------
     def _send(self, *cmds: Command) -> None:
@@ -277,18 +276,16 @@ class Maestro:
         self._replies.expect(kind)
         self._send(cmd)
         wire_s = REPLY_LENGTH[kind] * self._port.byte_time_s
-        deadline = max(time.monotonic(), self._tx_done) + wire_s + self.timeout_s
-        got = bytearray()
-        while True:
-            chunk = self._port.read_some(deadline, REPLY_LENGTH[kind] - len(got))
-            if not chunk:
-                break
-            got += chunk
-            for event in self._replies.feed(chunk):
-                if not isinstance(event, UnexpectedBytes):
-                    return event
+        due = max(time.monotonic(), self._tx_done) + wire_s
+        reply = FixedReply(REPLY_LENGTH[kind])
+        # The one write/wait/feed loop of every serial driver (transports.transaction):
+        # the request is already written (paced by _send), so only the reply is awaited.
+        transact(self._port, None, reply, deadline=due + self.timeout_s, due=due)
+        for event in self._replies.feed(reply.data):
+            if not isinstance(event, UnexpectedBytes):
+                return event
         self._replies.clear()
-        raise MaestroTimeout(self.port_name, what, bytes(got), self.timeout_s,
+        raise MaestroTimeout(self.port_name, what, reply.data, self.timeout_s,
                              f"check the baud rate ({self._port.baud}), the device number "
                              f"({self.device_number}, Pololu protocol), CRC "
                              f"({'on' if self.crc else 'off'}) and the Maestro's serial mode")
