@@ -22,7 +22,7 @@ import json
 import signal
 import sys
 import threading
-from typing import Any, Protocol
+from typing import Any, NoReturn, Protocol
 
 from firmware_sim.backdoor import Backdoor, BackdoorServer
 
@@ -39,6 +39,13 @@ SIMULATORS: dict[str, tuple[str, str]] = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line, exit 2, as every handctl command (docs/cli.md)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message} (see --help)\n")
+
+
 class Running(Protocol):
     """What a simulator's ``start`` returns."""
 
@@ -49,9 +56,9 @@ class Running(Protocol):
 
 def main(argv: list[str] | None = None) -> int:
     """Parse the command line, start the simulator, announce READY, serve."""
-    parser = argparse.ArgumentParser(prog="python -m firmware_sim",
-                                     description="Firmware simulator for handctl devices.")
-    sub = parser.add_subparsers(dest="name", metavar="NAME", required=True)
+    parser = _Parser(prog="python -m firmware_sim",
+                     description="Firmware simulator for handctl devices.")
+    sub = parser.add_subparsers(dest="name", metavar="NAME", required=True, parser_class=_Parser)
     modules = {}
     wanted = (sys.argv[1:] if argv is None else argv)[:1]
     for name, (modname, text) in SIMULATORS.items():
@@ -68,7 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     sys.setswitchinterval(0.0002)
     try:
         running: Running = module.start(args)
-    except Exception as exc:  # report the reason on the READY channel's stderr
+    except ValueError as exc:
+        # Every spec and profile check raises a ValueError subclass (FaultSpecError,
+        # ObjectSpecError, RealismError, ProfileError ...): the command line's to fix.
+        print(f"firmware_sim {args.name}: cannot start: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a port that cannot open: report it on READY's stderr
         print(f"firmware_sim {args.name}: cannot start: {exc}", file=sys.stderr)
         return 1
     stop = threading.Event()

@@ -153,7 +153,7 @@ def float_range(low: float, high: float, *, include_low: bool = True,
     """A finite number in ``low..high`` (``include_low=False``: above ``low``). For times and
     rates a bound is needed: ``time.sleep(1e308)`` and ``select(..., 1e308)`` raise."""
     shown = f"{low:g}..{high:g}{' ' + unit if unit else ''}"
-    opening = "" if include_low else "above "
+    opening = "at least " if include_low else "above "
 
     def parse(text: str) -> float:
         value = _number(text, float, f"a number {shown}")

@@ -34,7 +34,7 @@ from handctl.cli_support import (
     EXIT_USAGE,
     ArgumentParser,
     fail,
-    positive_float,
+    float_range,
     positive_int,
     run,
 )
@@ -77,8 +77,10 @@ def build_parser(prog: str) -> ArgumentParser:
     p.add_argument("params", nargs="*", help="a JSON object, or KEY=VALUE words")
     p.add_argument("--socket", type=Path, default=None,
                    help=f"daemon socket (default {default_socket(client=True)})")
-    p.add_argument("--timeout", type=positive_float, default=35.0, metavar="S",
-                   help="wait at most S seconds for the reply (default 35)")
+    # bounded: socket.settimeout(1e308) raises OverflowError
+    p.add_argument("--timeout", type=float_range(0, 86400, include_low=False, unit="s"),
+                   default=35.0, metavar="S",
+                   help="wait at most S seconds for the reply (default 35, at most a day)")
     p.add_argument("--count", type=positive_int, default=None,
                    help="subscribe: stop after this many notifications")
     p.add_argument("--compact", action="store_true", help="one-line JSON output")

@@ -25,12 +25,27 @@ from typing import Any
 from handctl.cli_support import (
     ArgumentParser,
     UsageError,
+    float_range,
     input_file,
     int_range,
-    positive_float,
-    positive_int,
+    output_dir,
     run,
 )
+
+#: Bounds of the numeric options (a bound is needed for every time: ``select(..., 1e308)``
+#: raises, and a loop at 10⁶ Hz or a watchdog of a year is a typo, not a setting).
+RATE_HZ = float_range(0.1, 2000, unit="Hz")
+FLUSH_S = float_range(0.01, 1, unit="s")
+ROTATE_S = float_range(1, 7 * 86400, unit="s")
+WATCHDOG_S = float_range(0, 60, include_low=False, unit="s")
+#: 1 MB .. 1 TB per recording; 1 KB .. 1 GB per client
+ROTATE_MB = int_range(1, 1_000_000)
+BUFFER_KB = int_range(1, 1_000_000)
+KEEP = int_range(1, 1_000_000)
+#: sun_path holds 108 bytes with its terminating NUL (Linux)
+SOCKET_PATH_MAX = 107
+#: keys of a simulator's READY line that are not buses of the profile
+NOT_BUSES = frozenset({"backdoor"})
 
 
 def _endpoints(text: str) -> dict[str, str]:
@@ -51,6 +66,41 @@ def _endpoints(text: str) -> dict[str, str]:
     return value
 
 
+def _socket_path(text: str) -> Path:
+    """``--socket``: a Unix socket path the daemon can create (its directory is created if
+    missing, as with the default)."""
+    import os
+
+    path = Path(text)
+    if len(os.fsencode(path)) > SOCKET_PATH_MAX:
+        raise argparse.ArgumentTypeError(f"{text!r} is {len(os.fsencode(path))} bytes; a Unix "
+                                         f"socket path holds at most {SOCKET_PATH_MAX}")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a directory, expected a socket path")
+    output_dir(str(path.parent))
+    return path
+
+
+def _check_endpoints(endpoints: dict[str, str], profile: Path) -> None:
+    """Every ``--endpoints`` key is a bus of the profile and every value an endpoint (a
+    typo in either would silently open the profile's own device instead)."""
+    from handctl.config import load_toml
+    from protocols.endpoint import Endpoint, EndpointError
+
+    buses = load_toml(profile).get("bus")
+    names = sorted(buses) if isinstance(buses, dict) else []
+    for key, value in endpoints.items():
+        if key in NOT_BUSES:
+            continue
+        if names and key not in names:
+            raise UsageError(f"argument --endpoints: {profile} has no bus {key!r}; its buses: "
+                             f"{', '.join(names)}")
+        try:
+            Endpoint.parse(value)
+        except EndpointError as exc:
+            raise UsageError(f"argument --endpoints: bus {key!r}: {exc.why}") from None
+
+
 def build_parser(prog: str) -> ArgumentParser:
     from handctl.daemon.client import default_socket
 
@@ -61,34 +111,35 @@ def build_parser(prog: str) -> ArgumentParser:
     p.add_argument("--endpoints", type=_endpoints, default={},
                    help="JSON object bus -> endpoint replacing the profile's (e.g. a "
                         "simulator's READY line)")
-    p.add_argument("--socket", type=Path, default=None,
+    p.add_argument("--socket", type=_socket_path, default=None,
                    help=f"API socket (default {default_socket()})")
     p.add_argument("--activate", action="store_true",
                    help="activate once configured (default: stay inactive until the "
                         "`activate` request)")
     rec = p.add_mutually_exclusive_group()
-    rec.add_argument("--record", type=Path, default=None, metavar="DIR",
+    rec.add_argument("--record", type=output_dir, default=None, metavar="DIR",
                      help="directory for the MCAP recordings (default: "
                           "$STATE_DIRECTORY or ~/.local/state/handctl/recordings)")
     rec.add_argument("--no-record", action="store_true", help="do not record")
-    p.add_argument("--flush", type=positive_float, default=0.5, metavar="S",
-                   help="flush the recording every S seconds, at most 1 (default 0.5)")
-    p.add_argument("--rotate-mb", type=positive_int, default=256,
+    p.add_argument("--flush", type=FLUSH_S, default=0.5, metavar="S",
+                   help="flush the recording every S seconds, 0.01..1: a crash may lose up "
+                        "to that (default 0.5)")
+    p.add_argument("--rotate-mb", type=ROTATE_MB, default=256,
                    help="start a new recording after this many MB (default 256)")
-    p.add_argument("--rotate-s", type=positive_float, default=3600.0,
+    p.add_argument("--rotate-s", type=ROTATE_S, default=3600.0,
                    help="start a new recording after this many seconds (default 3600)")
-    p.add_argument("--keep", type=positive_int, default=None,
+    p.add_argument("--keep", type=KEEP, default=None,
                    help="keep only this many recordings of the hand (default all)")
     p.add_argument("--live", type=int_range(1, 65535), default=None, metavar="PORT",
                    help="serve a live Foxglove WebSocket on 127.0.0.1:PORT")
-    p.add_argument("--client-buffer-kb", type=positive_int, default=256, metavar="KB",
+    p.add_argument("--client-buffer-kb", type=BUFFER_KB, default=256, metavar="KB",
                    help="bytes waiting for one API client above which its subscription "
                         "ticks are coalesced and its requests not read (default 256)")
-    p.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
-                   help="loop rate (default: the profile's)")
-    p.add_argument("--device-watchdog", type=positive_float, default=0.25, metavar="S",
+    p.add_argument("--rate", type=RATE_HZ, default=None, metavar="HZ",
+                   help="loop rate, 0.1..2000 Hz (default: the profile's)")
+    p.add_argument("--device-watchdog", type=WATCHDOG_S, default=0.25, metavar="S",
                    help="device-side deadman armed at activation (default 0.25 s)")
-    p.add_argument("--stale-fault", type=positive_float, default=0.5, metavar="S",
+    p.add_argument("--stale-fault", type=WATCHDOG_S, default=0.5, metavar="S",
                    help="active: feedback stale this long -> fault (default 0.5 s)")
     p.add_argument("--supervisor", default=None, metavar="MODULE:CALLABLE",
                    help="supervisor factory taking the Hand (default: the hand's "
@@ -124,8 +175,7 @@ def main(argv: list[str], prog: str = "handctl daemon", *, module: Any = None) -
         from handctl.daemon.service import Daemon, DaemonConfig
         from handctl.daemon.telemetry import TelemetrySettings
 
-        if args.flush > 1.0:
-            raise UsageError("--flush: must be at most 1 s (a crash may lose up to that)")
+        _check_endpoints(args.endpoints, args.profile)
         logs.setup(args.log_format, args.log_level)
         # The loop thread needs the GIL within a fraction of its period: with the
         # default 5 ms switch interval one busy thread (API, telemetry) could

@@ -52,7 +52,7 @@ def test_ready_names_each_bus_of_the_profile_in_the_endpoint_syntax(hand: str,
 ])
 def test_a_bad_spec_is_one_line_naming_the_bad_part(args: list[str], named: str) -> None:
     result = _run("--profile", str(CONFIGS / "ruth.toml"), *args)
-    assert result.returncode == 1 and not result.stdout
+    assert result.returncode == 2 and not result.stdout
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and named in lines[0], result.stderr
     assert "Traceback" not in result.stderr
@@ -60,12 +60,12 @@ def test_a_bad_spec_is_one_line_naming_the_bad_part(args: list[str], named: str)
 
 def test_hand_specific_refusals_and_a_bad_profile(tmp_path: Path) -> None:
     result = _run("--profile", str(CONFIGS / "heidari.toml"), "--object", "box:40x40x40mm")
-    assert result.returncode == 1 and "planar" in result.stderr
+    assert result.returncode == 2 and "planar" in result.stderr
     result = _run("--profile", str(CONFIGS / "tum.toml"), "--realism", "backlash")
-    assert result.returncode == 1 and "for the tum world; allowed: none" in result.stderr
+    assert result.returncode == 2 and "for the tum world; allowed: none" in result.stderr
     bad = tmp_path / "hand.toml"
     bad.write_text('name = "robot"\n[bus.x]\nkind = "can"\nendpoint = "virtual:x"\n')
     result = _run("--profile", str(bad))
-    assert result.returncode == 1 and "name: 'robot'; simulated hands: ruth" in result.stderr
+    assert result.returncode == 2 and "name: 'robot'; simulated hands: ruth" in result.stderr
     result = _run()
     assert result.returncode == 2 and "--profile" in result.stderr
