@@ -110,9 +110,12 @@ def read_profile(path: str | Path) -> HandProfile:
     """Read ``path`` (common shape, or the older heidari/tum shapes)."""
     where = str(path)
     try:
-        data = tomllib.loads(Path(path).read_text())
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except OSError as exc:
         raise ProfileError(where, "", f"cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8: name the file, not the codec
+        raise ProfileError(where, "", f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+                                      f"offset {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ProfileError(where, "", f"not valid TOML: {exc}") from None
     if "bus" not in data and ("maestro" in data or "drive" in data):

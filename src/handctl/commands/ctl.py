@@ -89,7 +89,8 @@ def build_parser(prog: str) -> ArgumentParser:
 
 def main(argv: list[str], prog: str = "handctl ctl") -> int:
     parser = build_parser(prog)
-    args = parser.parse_args(argv)
+    # intermixed: `ctl move_to --socket S '{...}'` is as valid as `ctl move_to '{...}' --socket S`
+    args = parser.parse_intermixed_args(argv)
     try:
         params = parse_params(args.params)
     except argparse.ArgumentTypeError as exc:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -77,6 +78,9 @@ def _socket_path(text: str) -> Path:
                                          f"socket path holds at most {SOCKET_PATH_MAX}")
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r} is a directory, expected a socket path")
+    if (path.exists() or path.is_symlink()) and not stat.S_ISSOCK(path.lstat().st_mode):
+        # the server would refuse it too, but only after the buses were opened
+        raise argparse.ArgumentTypeError(f"{text!r} exists and is not a socket")
     output_dir(str(path.parent))
     return path
 

@@ -81,6 +81,17 @@ COMMANDS: dict[str, Command] = {
     "supervisor graph": Command(("supervisor", "graph", "--profile", "ruth"), {}, 0, "no bus"),
     "supervisor methods": Command(("supervisor", "methods", "--profile", "ruth"), {}, 0,
                                   "no bus"),
+    "daemon": Command(("daemon", "--profile", "{TMP}/ruth.toml", "--endpoints",
+                       '{{"dxl": "serial:{TTY}"}}', "--socket", "{TMP}/d.sock", "--record",
+                       "{TMP}/rec"), {}, 1,
+                      "the value is valid; the profile's servo port does not exist (a device "
+                      "failure before the socket or the recording is made)"),
+    "ctl": Command(("ctl", "status", "--socket", "{TMP}/none.sock"), {"method": 1}, 1,
+                   "the value is valid; no daemon listens there"),
+    "sim hand": Command(("SIM", "hand", "--profile", "{TMP}/ruth.toml", "--faults",
+                         "overload=nosuch"), {}, 2,
+                        "every valid run serves until stopped: the base has a bad --faults so "
+                        "that only the swept option is judged first (path options)"),
     "analyze grasp-tester": Command(("analyze", "grasp-tester"), {}, None,
                                     "the tester runs for ~20 s (tests/handctl/grasp run it)"),
     "analyze srrs-workspace": Command(("analyze", "srrs-workspace", "--skip-beta", "--tilts",
@@ -135,6 +146,18 @@ SWEEP: dict[str, dict[str, Any]] = {
                       "--max-force-n": "pos", "--max-error": "fraction", "--sim-faults": "text",
                       "--refit": "in", "--no-write": "flag", "--no-tare": "flag",
                       "--json": "flag"},
+    "daemon": {"--profile": "in", "--endpoints": "text", "--socket": "socket",
+               "--activate": "flag", "--record": "out_dir", "--no-record": "flag",
+               "--flush": ("range", 0.01, 1), "--rotate-mb": ("int", 1, 1_000_000),
+               "--rotate-s": ("range", 1, 604800), "--keep": ("int", 1, 1_000_000),
+               "--live": ("int", 1, 65535), "--client-buffer-kb": ("int", 1, 1_000_000),
+               "--rate": ("range", 0.1, 2000), "--device-watchdog": "pos",
+               "--stale-fault": "pos", "--supervisor": "text", "--log-format": "choice",
+               "--log-level": "choice"},
+    "ctl": {"method": "text", "params": "text", "--socket": "sock_in", "--timeout": "pos",
+            "--count": "pos", "--compact": "flag"},
+    "sim hand": {"--profile": "in", "--object": "text", "--faults": "text", "--realism": "text",
+                 "--no-wire-timing": "flag"},
     "supervisor graph": {"--profile": "choice", "--format": "choice"},
     "supervisor methods": {"--profile": "choice", "--json": "flag"},
     "analyze grasp-tester": {"--json": "flag", "--stability": "choice", "--mu": "pos",
@@ -217,7 +240,7 @@ _NAMES = {("servo set", "value", "-1"): "pulse -1.0 µs", ("servo sweep", "--fro
 @cache
 def option_parsers() -> dict[str, argparse.ArgumentParser]:
     """Every command's argparse parser, by command path."""
-    from handctl.commands import analyze, calibrate, dxl, dxl_demo, servo, supervisor
+    from handctl.commands import analyze, calibrate, ctl, daemon, dxl, dxl_demo, servo, supervisor
 
     out: dict[str, argparse.ArgumentParser] = {}
 
@@ -232,6 +255,13 @@ def option_parsers() -> dict[str, argparse.ArgumentParser]:
     subparsers("servo", servo.build_parser("handctl servo"))
     subparsers("calibrate", calibrate._parser("handctl calibrate"))
     subparsers("supervisor", supervisor.build_parser("handctl supervisor"))
+    out["daemon"] = daemon.build_parser("handctl daemon")
+    out["ctl"] = ctl.build_parser("handctl ctl")
+    from firmware_sim.launch import hand
+
+    sim = argparse.ArgumentParser(prog="python -m firmware_sim hand")
+    hand.add_arguments(sim)
+    out["sim hand"] = sim
     for name, (module, _) in analyze.ANALYSES.items():
         m = importlib.import_module(module)
         build = getattr(m, "build_parser", None) or m._parser
@@ -283,6 +313,18 @@ def _path_expected(command: str, kind: str, value: str
                                              "device cannot be opened", False
     if kind == "can":
         return 2, "expected", "not INTERFACE:CHANNEL / tcp://HOST:PORT: refused", False
+    if kind == "socket":
+        if value == "{MISSING}":
+            return 1, "cannot open serial port", "a socket in a directory that can be created: " \
+                                                 "valid; the servo port is missing (nothing " \
+                                                 "created)", False
+        return 2, "", "a directory, an unwritable place or a file that is not a socket: " \
+                      "refused", False
+    if kind == "sock_in":
+        return 1, "cannot connect to the daemon", "no daemon listens there", False
+    if kind == "in" and command == "sim hand":
+        return 2, value, "a profile that is missing, a directory or not UTF-8: refused, " \
+                         "the path named", False
     if kind == "in":
         return 2, "{NOT_UTF8}" if value == "{NOT_UTF8}" else "", \
             "an input that is missing, a directory or not UTF-8: refused", False
@@ -310,10 +352,10 @@ def _shown(kind: str, value: str) -> str:
     if value != "{MISSING}":
         return value
     return {"out_file": "{TMP}/no-such-dir/plot.png", "out_edit": "{TMP}/no-such-dir/cal.toml",
-            "out_dir": "{TMP}/new-dir"}.get(kind, value)
+            "out_dir": "{TMP}/new-dir", "socket": "{TMP}/new-dir/d.sock"}.get(kind, value)
 
 
-PATH_KINDS = ("port", "can", "in", "out_dir", "out_edit", "out_file")
+PATH_KINDS = ("port", "can", "in", "out_dir", "out_edit", "out_file", "socket", "sock_in")
 
 
 def sweep_cases() -> list[Case]:
@@ -457,4 +499,90 @@ def explicit_cases() -> list[Case]:
         _case("unknown analysis", "analyze|bogus", 2, "unknown analysis 'bogus'"),
         _case("servo set on a channel no Maestro has", m.format(sub="set", MAESTRO="{MAESTRO}")
               + "|99|1500", 2, "argument channel"),
+        # -- the newer commands: daemon, ctl, supervisor, the whole-hand simulator ------------
+        *newer_cases(),
+    ]
+
+
+def newer_cases() -> list[Case]:
+    """``handctl daemon``, ``handctl ctl``, ``handctl supervisor``, ``python -m firmware_sim
+    hand``: bad input one line, exit 2; a missing device or daemon one line, exit 1."""
+    dmn = "daemon|--profile|{TMP}/ruth.toml|--socket|{TMP}/d.sock|--no-record"
+    dxl_missing = '|--endpoints|{{"dxl": "serial:{TTY}"}}'
+    ctl = "ctl|status|--socket|{TMP}/none.sock"
+    sim = "SIM|hand|--profile|{TMP}/ruth.toml"
+    return [
+        _case("daemon without --profile", "daemon", 2, "--profile"),
+        _case("daemon --endpoints not JSON", dmn + "|--endpoints|{{bad", 2, "--endpoints"),
+        _case("daemon --endpoints not an object", dmn + "|--endpoints|[1]", 2, "--endpoints"),
+        _case("daemon --endpoints naming a bus the profile lacks",
+              dmn + '|--endpoints|{{"dxll": "serial:{TTY}"}}', 2, "no bus 'dxll'"),
+        _case("daemon --endpoints with a bad endpoint",
+              dmn + '|--endpoints|{{"dxl": "usb:{TTY}"}}', 2, "--endpoints"),
+        _case("daemon accepts a simulator's whole READY line (backdoor ignored)",
+              dmn + '|--endpoints|READY {{"dxl": "serial:{TTY}", "backdoor": "unix:/x"}}', 1,
+              "cannot open serial port", "valid; the port is missing: a device failure"),
+        _case("daemon with a missing servo port", dmn + dxl_missing, 1, "cannot open serial port",
+              "a device failure; nothing is created (no socket)"),
+        _case("daemon --profile not UTF-8", "daemon|--profile|{NOT_UTF8}|--no-record", 2,
+              "{NOT_UTF8}"),
+        _case("daemon --profile of no known hand", "daemon|--profile|{TMP}/latin1.csv", 2,
+              "latin1.csv"),
+        _case("daemon --rate 0", dmn + "|--rate|0", 2, "--rate"),
+        _case("daemon --rate 1e308", dmn + "|--rate|1e308", 2, "--rate"),
+        _case("daemon --flush 2 (a crash would lose 2 s)", dmn + "|--flush|2", 2, "--flush"),
+        _case("daemon --flush 1e-300", dmn + "|--flush|1e-300", 2, "--flush"),
+        _case("daemon --device-watchdog 1e308", dmn + "|--device-watchdog|1e308", 2,
+              "--device-watchdog"),
+        _case("daemon --stale-fault -1", dmn + "|--stale-fault|-1", 2, "--stale-fault"),
+        _case("daemon --rotate-s 1e308", dmn + "|--rotate-s|1e308", 2, "--rotate-s"),
+        _case("daemon --live 70000", dmn + "|--live|70000", 2, "--live"),
+        _case("daemon --socket longer than a Unix socket path",
+              "daemon|--profile|{TMP}/ruth.toml|--socket|{TMP}/" + "s" * 120, 2, "--socket"),
+        _case("daemon --socket on a regular file (never replaced)",
+              "daemon|--profile|{TMP}/ruth.toml|--socket|{TMP}/empty.csv", 2, "not a socket"),
+        _case("daemon --record unwritable", "daemon|--profile|{TMP}/ruth.toml|--record|"
+              "{UNWRITABLE}/rec", 2, "--record"),
+        _case("daemon --record and --no-record", dmn + "|--record|{TMP}/rec", 2, "--record"),
+        _case("daemon --supervisor not MODULE:CALLABLE", dmn + dxl_missing +
+              "|--supervisor|nocolon", 2, "MODULE:CALLABLE"),
+        _case("daemon --supervisor that cannot be imported", dmn + dxl_missing +
+              "|--supervisor|nosuchmodule:build", 2, "nosuchmodule"),
+        _case("daemon --log-level loud", dmn + "|--log-level|loud", 2, "--log-level"),
+        _case("ctl without a method", "ctl", 2, "method"),
+        _case("ctl PARAMS not JSON", ctl + "|{{not json", 2, "PARAMS"),
+        _case("ctl PARAMS neither an object nor KEY=VALUE", ctl + "|[1, 2]", 2, "KEY=VALUE"),
+        _case("ctl a word that is not KEY=VALUE", ctl + "|pose", 2, "'pose'"),
+        _case("ctl --timeout 0", ctl + "|--timeout|0", 2, "--timeout"),
+        _case("ctl --timeout 1e308 (settimeout overflows)", ctl + "|--timeout|1e308", 2,
+              "--timeout"),
+        _case("ctl --count 0", "ctl|subscribe|--count|0", 2, "--count"),
+        _case("ctl without a daemon", ctl, 1, "cannot connect to the daemon",
+              "no daemon: a runtime failure"),
+        _case("ctl to a file that is not a socket", "ctl|status|--socket|{TMP}/empty.csv", 1,
+              "cannot connect to the daemon", "no daemon there"),
+        _case("supervisor without an action", "supervisor", 2, "ACTION"),
+        _case("supervisor bogus action", "supervisor|bogus", 2, "'bogus'"),
+        _case("supervisor graph --format png", "supervisor|graph|--profile|ruth|--format|png",
+              2, "--format"),
+        _case("supervisor methods of an unknown hand", "supervisor|methods|--profile|robot", 2,
+              "--profile"),
+        _case("firmware_sim without a simulator", "SIM", 2, "NAME"),
+        _case("firmware_sim bogus simulator", "SIM|bogus", 2, "'bogus'"),
+        _case("firmware_sim hand without --profile", "SIM|hand", 2, "--profile"),
+        _case("firmware_sim hand --faults unknown key", sim + "|--faults|melt=1", 2, "'melt'"),
+        _case("firmware_sim hand --faults not a joint", sim + "|--faults|overload=thumb", 2,
+              "'thumb'"),
+        _case("firmware_sim hand --faults probability 2", sim + "|--faults|dxl.drop=2", 2,
+              "dxl.drop"),
+        _case("firmware_sim hand --object teapot", sim + "|--object|teapot", 2, "'teapot'"),
+        _case("firmware_sim hand --object negative radius", sim + "|--object|sphere:r=-3mm", 2,
+              "r=-3mm"),
+        _case("firmware_sim hand --realism wobble", sim + "|--realism|wobble", 2, "'wobble'"),
+        _case("firmware_sim hand --profile not UTF-8", "SIM|hand|--profile|{NOT_UTF8}", 2,
+              "{NOT_UTF8}"),
+        _case("firmware_sim hand --profile missing", "SIM|hand|--profile|{MISSING}", 2,
+              "{MISSING}"),
+        _case("firmware_sim hand --profile of no simulated hand",
+              "SIM|hand|--profile|{TMP}/latin1.csv", 2, "latin1.csv"),
     ]

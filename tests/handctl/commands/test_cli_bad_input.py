@@ -1,7 +1,9 @@
 """Every bad input of issue 9 item 11, and the audit's sweep beyond it, through ``handctl``.
 
-Each case runs the real entry point (``handctl.cli.main``, in-process; a few through the
-installed ``handctl`` script in a subprocess) and asserts: the exit status the case
+Each case runs the real entry point (``handctl.cli.main`` or ``python -m firmware_sim``'s
+``main``, in-process; a few through the installed ``handctl`` script and the launcher in
+a subprocess), every command of ``handctl --help`` (daemon, ctl and supervisor included)
+and the whole-hand simulator, and asserts: the exit status the case
 states (2 = usage, 1 = a genuine device or runtime failure, 0 = the value is valid and
 the command did its work), exactly one line on stderr naming the bad argument, no
 traceback, and nothing written (the working directory, holding every file the case
@@ -24,6 +26,7 @@ import argparse
 import contextlib
 import hashlib
 import io
+import logging
 import os
 import shutil
 import subprocess
@@ -44,6 +47,7 @@ from cli_cases import (
     sweep_cases,
 )
 
+from firmware_sim.__main__ import main as sim_main
 from firmware_sim.clock import SteppedClock
 from firmware_sim.devices.dynamixel import SimulatedDynamixelBus
 from firmware_sim.devices.maestro import ChannelSettings, SimulatedMaestro
@@ -61,17 +65,25 @@ class Outcome:
 
 
 def run_handctl(argv: list[str]) -> Outcome:
-    """``handctl ARGV`` in-process: exit status, stdout, stderr, and any exception that
-    escaped (what a user would see as a traceback)."""
+    """``handctl ARGV`` in-process (``SIM ARGV``: ``python -m firmware_sim ARGV``): exit
+    status, stdout, stderr, and any exception that escaped (what a user would see as a
+    traceback)."""
     out, err = io.StringIO(), io.StringIO()
     status: int | None
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level  # `handctl daemon` configures logging
+    switch = sys.getswitchinterval()  # the daemon and the simulators shorten it
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            status = handctl_main(argv)
+            status = sim_main(argv[1:]) if argv[:1] == ["SIM"] else handctl_main(argv)
     except SystemExit as exc:
         status = exc.code if isinstance(exc.code, int) else 2
     except BaseException as exc:  # a traceback is what the test looks for
         return Outcome(None, out.getvalue(), err.getvalue(), f"{type(exc).__name__}: {exc}")
+    finally:
+        root.handlers[:] = handlers
+        root.setLevel(level)
+        sys.setswitchinterval(switch)
     return Outcome(status, out.getvalue(), err.getvalue(), None)
 
 
@@ -113,6 +125,7 @@ def world(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, maestro: str,
     (tmp_path / "empty.csv").write_bytes(b"")
     shutil.copy(REPO / "configs" / "tum.toml", tmp_path / "tum.toml")
     shutil.copy(REPO / "configs" / "heidari.toml", tmp_path / "heidari.toml")
+    shutil.copy(REPO / "configs" / "ruth.toml", tmp_path / "ruth.toml")
     return {"MAESTRO": maestro, "DXL": dynamixel, "TTY": str(tmp_path / "no-such-tty"),
             "MISSING": str(tmp_path / "no-such-file.toml"),
             "DIR": str(tmp_path / "a-directory"),
@@ -189,6 +202,10 @@ def test_the_sweep_is_the_audit_s_scale() -> None:
                                   ["servo", "sweep", "--port", "/dev/null-x", "0", "--from",
                                    "1000", "--to", "2000", "--step", "nan"],
                                   ["calibrate", "oil", "--node", "1", "--bar-positions", "-3"],
+                                  ["daemon", "--profile", str(REPO / "configs" / "ruth.toml"),
+                                   "--rate", "1e308"],
+                                  ["ctl", "move_to", "--socket", "/nonexistent/d.sock",
+                                   "{bad json"],
                                   ["bogus-command"], []])
 def test_the_installed_script_behaves_the_same(argv: list[str], tmp_path: Path) -> None:
     """The console script (a fresh interpreter, the real sys.argv) gives the same one line
@@ -200,3 +217,14 @@ def test_the_installed_script_behaves_the_same(argv: list[str], tmp_path: Path) 
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr and proc.stdout == ""
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_simulator_launcher_behaves_the_same(tmp_path: Path) -> None:
+    """``python -m firmware_sim hand`` in a fresh interpreter: a bad spec is one line, exit 2,
+    and no port is opened (nothing printed on stdout, no READY)."""
+    proc = subprocess.run([sys.executable, "-m", "firmware_sim", "hand", "--profile",
+                           str(REPO / "configs" / "ruth.toml"), "--faults", "overload=thumb"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "'thumb'" in lines[0], proc.stderr
+    assert proc.stdout == "" and "Traceback" not in proc.stderr
