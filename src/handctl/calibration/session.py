@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import queue
 import threading
 import time
@@ -79,7 +80,11 @@ class SampleWriter:
 
     def __init__(self, path: Path, meta: dict[str, str]) -> None:
         self.path = path
-        self._fh: TextIO = path.open("w", newline="", encoding="utf-8")
+        # Streamed to NAME.partial and renamed when closed (whole rows, fsynced): a reader
+        # never sees a half-written NAME, and a crash leaves the samples in NAME.partial.
+        # An aborted run is closed too: its record is what the diagnosis needs.
+        self.partial = path.with_name(path.name + ".partial")
+        self._fh: TextIO = self.partial.open("w", newline="", encoding="utf-8")
         for key, value in meta.items():
             self._fh.write(f"# {key}: {value}\n")
         self._w = csv.writer(self._fh)
@@ -94,9 +99,12 @@ class SampleWriter:
             self._fh.flush()
 
     def close(self) -> None:
-        """Flush and close."""
+        """Flush, fsync, close and rename to :attr:`path`."""
         if not self._fh.closed:
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
             self._fh.close()
+            os.replace(self.partial, self.path)
 
 
 def read_record(path: Path) -> OilRecord:
