@@ -76,6 +76,8 @@ class Endpoint:
                                            "serial:/dev/ttyUSB0")
         text = text.strip()
         if text.startswith("/"):
+            if "://" in text:  # as serial:...://...: the whole text is the port's name
+                return cls("serial", text, {})
             body, query = _split_query(text)
             return cls("serial", body, _params(text, query))
         scheme, sep, rest = text.partition(":")

@@ -104,3 +104,15 @@ def test_an_object_too_large_or_too_small_for_a_mass_is_refused(spec: str) -> No
     with pytest.raises(ObjectSpecError, match="no usable mass"):
         parse_object_spec(spec)
     assert parse_object_spec(spec + ",m=0.1kg").mass_kg == 0.1
+
+
+def test_a_bare_path_containing_a_url_scheme_round_trips() -> None:
+    """Found by the 10⁶ run: ``/socket://x?k=`` parsed its ``?k=`` as parameters, but
+    printed as a pyserial URL (``serial:...://...``), which keeps its own query: the
+    parameters were lost on the way back. Now the whole text is the port's name."""
+    from protocols.endpoint import Endpoint
+
+    for text in ("/socket://9\xe9/.+:./??\x00=&%\xb2\xb2=", "/dev/x://y?baud=9600"):
+        endpoint = Endpoint.parse(text)
+        assert endpoint.scheme == "serial" and endpoint.address == text
+        assert Endpoint.parse(str(endpoint)) == endpoint
