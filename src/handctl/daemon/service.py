@@ -31,11 +31,12 @@ from handctl.config import load_toml
 from handctl.daemon.lifecycle import State
 from handctl.daemon.loop import ControlLoop
 from handctl.daemon.methods import Dispatcher
+from handctl.daemon.rpc import RpcError
 from handctl.daemon.sdnotify import Notifier
 from handctl.daemon.server import ApiServer
 from handctl.daemon.settings import LoopSettings
 from handctl.daemon.telemetry import Telemetry, TelemetrySettings
-from handctl.errors import ConfigError
+from handctl.errors import ConfigError, HandctlError
 from handctl.hands.base import HANDS, Hand, HandModule, hand_module
 from handctl.supervisor.api import Supervisor
 
@@ -62,6 +63,8 @@ class DaemonConfig:
     client_buffer_bytes: int = 256 * 1024
     #: overrides of :class:`LoopSettings` fields (tests, benchmarks)
     loop: dict[str, Any] = field(default_factory=dict)
+    #: the zenoh fleet bridge (``handctl.fleet.bridge.ZenohSpec``), or None
+    zenoh: Any = None
 
 
 def hand_name(profile: Path) -> str:
@@ -161,6 +164,7 @@ class Daemon:
         self.server: ApiServer | None = None
         self.telemetry: Telemetry | None = None
         self.dispatcher: Dispatcher | None = None
+        self.bridge: Any = None
         self._first_hand: Hand | None = None
         self.stopped = threading.Event()
         self._stop_requested = threading.Event()
@@ -204,20 +208,37 @@ class Daemon:
                                     high_water=cfg.client_buffer_bytes)
             self.dispatcher.providers["api"] = self.server.as_dict
             self.server.start()
+            if cfg.zenoh is not None:
+                from handctl.fleet.bridge import start_bridge
+
+                self.bridge = start_bridge(cfg.zenoh, self.dispatcher, self.loop.board,
+                                           self.name, rate)
         except BaseException:
             self._teardown("start-up failed")
             raise
         if cfg.activate:
             try:
                 self.dispatcher.call("activate")
+            except RpcError as exc:
+                # a device that refuses activation (a servo with a latched alert) is a
+                # device failure with its facts, one line for `handctl daemon`, not a
+                # traceback of the API's error type
+                self._teardown("activation failed")
+                problems = "; ".join(str(p) for p in (exc.data or {}).get("problems", []))
+                raise HandctlError(f"--activate: {exc.message}"
+                                   + (f" ({problems})" if problems and problems not in
+                                      exc.message else "")) from None
             except Exception:
                 self._teardown("activation failed")
                 raise
         state = self.loop.lifecycle.state.value
         self.notifier.ready(f"{self.name}: {state}, API on {cfg.socket}")
-        return {"socket": str(cfg.socket), "hand": self.name, "state": state,
-                "rate_hz": rate, "recording": str(self.telemetry.path)
-                if self.telemetry.path else None}
+        ready = {"socket": str(cfg.socket), "hand": self.name, "state": state,
+                 "rate_hz": rate, "recording": str(self.telemetry.path)
+                 if self.telemetry.path else None}
+        if self.bridge is not None:
+            ready["zenoh"] = self.bridge.as_dict()["key"]
+        return ready
 
     def _first_cycle(self, timeout_s: float) -> None:
         """Wait until the loop published a cycle with state (so ``status`` has joints)."""
@@ -253,6 +274,8 @@ class Daemon:
         if self._torn_down:
             return
         self._torn_down = True
+        if self.bridge is not None:  # first: no network request during the shutdown
+            self.bridge.close()
         loop = self.loop
         if loop is not None and loop.alive:
             if loop.lifecycle.state is not State.FINALIZED:

@@ -153,9 +153,10 @@ SWEEP: dict[str, dict[str, Any]] = {
                "--live": ("int", 1, 65535), "--client-buffer-kb": ("int", 1, 1_000_000),
                "--rate": ("range", 0.1, 2000), "--device-watchdog": "pos",
                "--stale-fault": "pos", "--supervisor": "text", "--log-format": "choice",
-               "--log-level": "choice"},
+               "--log-level": "choice", "--zenoh": "in", "--zenoh-name": "text",
+               "--zenoh-state-hz": "pos"},
     "ctl": {"method": "text", "params": "text", "--socket": "sock_in", "--timeout": "pos",
-            "--count": "pos", "--compact": "flag"},
+            "--count": "pos", "--compact": "flag", "--zenoh": "in"},
     "sim hand": {"--profile": "in", "--object": "text", "--faults": "text", "--realism": "text",
                  "--no-wire-timing": "flag"},
     "supervisor graph": {"--profile": "choice", "--format": "choice"},
@@ -233,6 +234,9 @@ SPECIAL[("analyze srrs-workspace", "--mu", "0")] = (0, "frictionless: valid, not
 # Refusals that name the bad value rather than the option: (command, option, value) -> text.
 _NAMES = {("servo set", "value", "-1"): "pulse -1.0 µs", ("servo sweep", "--from", "-1"):
           "pulse -1.0 µs", ("servo sweep", "--to", "-1"): "pulse -1.0 µs",
+          # ctl --zenoh takes hands/<name> METHOD: a readable config with the base's bare
+          # METHOD is refused for the words, naming --zenoh
+          ("ctl", "--zenoh", "{NOT_UTF8}"): "--zenoh",
           **{(c, "--status-return-level", "0"): "Status Return Level 0"
              for c in ("dxl read", "dxl monitor", "dxl recover")}}
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from handctl.actuator import Fault, Joint, Setpoint
@@ -430,3 +431,54 @@ def test_missing_joint_or_bad_model_is_refused_at_construction():
     hand.name = "ruth"
     with pytest.raises(ValueError, match="tendon_closed_rad"):
         RuthSupervisor(hand)
+
+
+def test_palm_not_read_in_the_contact_cycle_checks_on_the_held_palm(rig):
+    """A sync read that stops at a silent palm servo leaves NaN for the palm in a cycle
+    whose tendon reading completes the contact: the check uses where the palm is held
+    (it does not move while closing) and never hands NaN to the five-bar kinematics."""
+    sup, feed, plant = rig
+    feed.step(sup, plant)
+    sup.request("grasp", {})
+    feed.run(sup, 1000, plant, until=lambda: sup.state == "closing")
+
+    def palm_silent_near_contact(d):
+        plant(d)
+        tendon = feed.position[feed.i("tendon")]
+        nan = math.nan if abs(tendon - CONTACT) < 1e-9 else None
+        for j in ("palm_left", "palm_right"):
+            feed.position[feed.i(j)] = nan if nan is not None else START[j]
+
+    feed.run(sup, 1000, palm_silent_near_contact, until=lambda: sup.state != "closing")
+    assert sup.state == "checking", sup.status()
+    feed.run(sup, 200, plant, until=lambda: sup.state == "holding")
+    assert sup.state == "holding", sup.status()
+    assert sup.grasp is not None and math.isfinite(sup.grasp.radius_mm)
+    assert not [e for e in feed.events() if e.kind == "fault"]
+
+
+def test_a_resume_whose_read_missed_the_palm_keeps_the_waypoint(rig):
+    """Found by the demo under load: the manipulation resumed after a hold on a cycle
+    whose read did not reach the palm, and argmin over NaN sent it back to the start."""
+    sup, feed, plant = rig
+    to_holding(sup, feed, plant)
+    x, y, phi = MODEL.pose(START["palm_left"], START["palm_right"])
+    sup.request("move_to", {"pose": [x - 6.0, y + 4.0, math.degrees(phi)]})
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "manipulating"
+             and sup.path_index >= 10)
+    assert sup.path_index >= 10
+    paused_at = sup.path_index
+    feed.frozen = {"palm_left"}
+    feed.run(sup, 40, until=lambda: sup.top == "fault_hold")
+    assert sup.top == "fault_hold"
+    feed.frozen = set()
+    kept = feed.position[:2].copy()
+    feed.position[:2] = np.nan            # this cycle's read did not reach the palm
+    d = feed.run(sup, 100, until=lambda: sup.top == "active")
+    assert sup.state == "manipulating"
+    assert sup.path_index >= paused_at - 1
+    start = sup.move.plan.path_rad[0]
+    assert d.setpoints["palm_right"].position != pytest.approx(start[1], abs=1e-6)
+    feed.position[:2] = kept
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "holding")
+    assert sup.state == "holding"
