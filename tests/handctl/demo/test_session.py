@@ -32,7 +32,7 @@ def test_a_simulator_that_refuses_its_options_is_one_line_with_its_stderr() -> N
     with pytest.raises(ChildFailed) as info:
         SimulatedHandProcess.start("ruth", object_spec="pyramid:r=3mm")
     message = str(info.value)
-    assert "\n" not in message and message.startswith("simulator: exited with status 1")
+    assert "\n" not in message and message.startswith("simulator: exited with status 2")
     assert "pyramid" in message  # the simulator's own one-line reason, from its stderr
 
 
