@@ -40,8 +40,8 @@ from handctl.cli_support import (
     EXIT_USAGE,
     ArgumentParser,
     fail,
+    float_range,
     input_file,
-    positive_float,
     positive_int,
     run,
 )
@@ -84,8 +84,10 @@ def build_parser(prog: str) -> ArgumentParser:
     p.add_argument("params", nargs="*", help="a JSON object, or KEY=VALUE words")
     p.add_argument("--socket", type=Path, default=None,
                    help=f"daemon socket (default {default_socket(client=True)})")
-    p.add_argument("--timeout", type=positive_float, default=35.0, metavar="S",
-                   help="wait at most S seconds for the reply (default 35)")
+    # bounded: socket.settimeout(1e308) raises OverflowError
+    p.add_argument("--timeout", type=float_range(0, 86400, include_low=False, unit="s"),
+                   default=35.0, metavar="S",
+                   help="wait at most S seconds for the reply (default 35, at most a day)")
     p.add_argument("--count", type=positive_int, default=None,
                    help="subscribe: stop after this many notifications")
     p.add_argument("--compact", action="store_true", help="one-line JSON output")
@@ -97,7 +99,8 @@ def build_parser(prog: str) -> ArgumentParser:
 
 def main(argv: list[str], prog: str = "handctl ctl") -> int:
     parser = build_parser(prog)
-    args = parser.parse_args(argv)
+    # intermixed: `ctl move_to --socket S '{...}'` is as valid as `ctl move_to '{...}' --socket S`
+    args = parser.parse_intermixed_args(argv)
     hand = None
     if args.zenoh is not None:  # words: hands/<name> METHOD [PARAMS]
         from handctl.fleet.keys import parse_target

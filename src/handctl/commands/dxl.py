@@ -30,27 +30,37 @@ from handctl.cli_support import (
     ArgumentParser,
     UsageError,
     add_json_flag,
+    endpoint_setting,
     finite_float,
+    float_range,
     int_range,
-    nonnegative_float,
     nonnegative_int,
-    positive_float,
     positive_int,
     print_json,
+    serial_port,
 )
 from handctl.cli_support import run as cli_run
-from handctl.drivers.dynamixel import DynamixelBus, DynamixelError, HardwareError, PingResult
+from handctl.drivers.dynamixel import (
+    DynamixelBus,
+    DynamixelError,
+    HardwareError,
+    PingResult,
+    UnsupportedError,
+)
 from handctl.drivers.dynamixel.discovery import discover
 from handctl.errors import LimitError
 from protocols.dynamixel.control_table import ControlTable
 from protocols.dynamixel.errors import ControlTableError
 from protocols.dynamixel.ids import MAX_SERVO_ID
 from protocols.dynamixel.ids import parse_ids as parse_id_list
+from protocols.endpoint import Endpoint
 
 MONITOR_ITEMS = ("Present Position", "Present Velocity", "Present Current",
                  "Present Input Voltage", "Present Temperature")
 
 servo_id = int_range(0, MAX_SERVO_ID)
+#: A servo out of the box (e-manual): 57600 bps.
+DEFAULT_BAUD = 57600
 
 
 def parse_ids(text: str) -> list[int]:
@@ -67,14 +77,16 @@ def _parser(prog: str) -> ArgumentParser:
                                 parser_class=ArgumentParser)
 
     def bus_args(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--port", required=True, help="serial port, endpoint or pyserial URL")
-        p.add_argument("--baud", type=positive_int, default=57600, help="bit/s (default 57600)")
+        p.add_argument("--port", type=serial_port, required=True,
+                       help="serial port, endpoint or pyserial URL")
+        p.add_argument("--baud", type=positive_int, default=None,
+                       help=f"bit/s (default: the endpoint's, else {DEFAULT_BAUD})")
         p.add_argument("--protocol", type=int, choices=(1, 2), default=2)
         p.add_argument("--echo", action="store_true",
                        help="the adapter echoes our bytes (half-duplex without tristate buffer)")
-        p.add_argument("--host-latency-ms", type=nonnegative_float, default=20.0,
+        p.add_argument("--host-latency-ms", type=float_range(0, 60_000, unit="ms"), default=20.0,
                        help="USB/OS latency added to every timeout (FTDI default timer: 16 ms)")
-        p.add_argument("--return-delay-us", type=nonnegative_float, default=500.0,
+        p.add_argument("--return-delay-us", type=float_range(0, 1e6, unit="µs"), default=500.0,
                        help="servo Return Delay Time assumed for timeouts (default 500)")
         p.add_argument("--retries", type=nonnegative_int, default=2)
         p.add_argument("--status-return-level", type=int, choices=(0, 1, 2), default=2,
@@ -107,7 +119,8 @@ def _parser(prog: str) -> ArgumentParser:
     p = sub.add_parser("monitor", help="print present state of servos at a fixed rate")
     bus_args(p)
     p.add_argument("--ids", type=parse_ids, required=True)
-    p.add_argument("--rate", type=positive_float, default=10.0, help="lines per second")
+    p.add_argument("--rate", type=float_range(1 / 86400, 10_000, include_low=True, unit="Hz"),
+                   default=10.0, help="lines per second (one a day .. 10000)")
     p.add_argument("--count", type=nonnegative_int, default=0,
                    help="stop after N samples (0 = until Ctrl-C)")
     add_json_flag(p)
@@ -151,11 +164,14 @@ def _scan(args: argparse.Namespace) -> int:
     def progress(baud: int, protocol: int) -> None:
         print(f"scanning {args.port} at {baud} bps, protocol {protocol}.0 ...", file=sys.stderr)
 
+    # Progress goes to a terminal only (the handctl convention, cli_support.progress).
+    show = None if args.json or not sys.stderr.isatty() else progress
+
     t0 = time.monotonic()
     found = [_found(f.servo, f.baud, f.protocol)
              for f in discover(args.port, bauds=bauds, protocols=protocols, ids=args.ids,
                                max_id=args.max_id, host_latency_s=args.host_latency_ms / 1000.0,
-                               progress=None if args.json else progress)]
+                               progress=show)]
     if args.json:
         print_json({"port": args.port, "servos": found,
                     "seconds": round(time.monotonic() - t0, 3)})
@@ -277,6 +293,11 @@ def main(argv: list[str], prog: str = "handctl dxl") -> int:
     args = _parser(prog).parse_args(argv)
 
     def body() -> int:
+        if getattr(args, "port", None) is not None:
+            args.baud = endpoint_setting(args.port, "baud", args.baud, DEFAULT_BAUD, "--baud")
+            if getattr(args, "all_bauds", False) and "baud" in Endpoint.parse(args.port).params:
+                raise UsageError(f"argument --all-bauds: the endpoint {args.port} fixes the "
+                                 "baud rate")
         try:
             return run(args)
         except HardwareError as exc:
@@ -287,6 +308,10 @@ def main(argv: list[str], prog: str = "handctl dxl") -> int:
                 from exc
         except LimitError as exc:
             raise UsageError(str(exc)) from exc  # a value the user gave is outside its limits
+        except UnsupportedError as exc:
+            # what the servos cannot answer (--status-return-level 0, Protocol 1.0's missing
+            # instructions) is refused before anything is sent: the command line's to fix
+            raise UsageError(str(exc)) from exc
         except (KeyError, ControlTableError) as exc:
             message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
             raise UsageError(message) from exc
