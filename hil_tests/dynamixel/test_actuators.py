@@ -227,6 +227,28 @@ def test_an_alert_whose_cause_got_no_reply_is_asked_again_not_torque_off(
     dxl.driver.write(servo, "Shutdown", 0x34)
 
 
+def test_enable_outside_the_limits_aims_at_the_nearest_limit(dxl: DxlRig) -> None:
+    """A joint that starts outside its limits (a tendon unwound past open) is not refused:
+    its goal is the nearest limit, inside the range, and it comes back there."""
+    bus = dxl.driver
+    servo = dxl.ids[0]
+    _centre(dxl)
+    bus.write(servo, "Torque Enable", 1)
+    bus.write(servo, "Goal Position", 2048 - 1200)   # about -105 deg from the joint's zero
+    for _ in range(100):
+        if abs(bus.read(servo, "Present Position") - (2048 - 1200)) < 20:
+            break
+        dxl.advance(0.05)
+    bus.write(servo, "Torque Enable", 0)
+    act = DynamixelActuators(bus, _joints(dxl.ids))   # limits -1.2..1.2 rad about 2048
+    act.enable()
+    goal = bus.read(servo, "Goal Position")
+    low = bus.table(servo).to_raw("Goal Position", math.pi - 1.2)
+    assert 0 <= goal - low <= 1
+    position = _wait_until(dxl, act, lambda p: bool(abs(p[0] + 1.2) < 0.03))
+    assert abs(position[0] + 1.2) < 0.03
+
+
 def test_safe_stop_torque_off_and_hold(dxl: DxlRig) -> None:
     _centre(dxl)
     act = DynamixelActuators(dxl.driver, _joints(dxl.ids), safe_state="torque_off")

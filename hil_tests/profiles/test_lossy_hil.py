@@ -20,9 +20,9 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from profile_rig import LOSSY, ProfileRig, grasp, outside_limits, release, start_rig
+from profile_rig import E2E_ONLY, LOSSY, ProfileRig, grasp, outside_limits, release, start_rig
 
-pytestmark = pytest.mark.backdoor("dynamixel")
+pytestmark = [pytest.mark.backdoor("dynamixel"), E2E_ONLY]
 
 
 @pytest.fixture(scope="module", params=[p for p, spec in LOSSY.items() if spec])

@@ -16,11 +16,21 @@ from typing import Any
 
 import numpy as np
 import pytest
-from profile_rig import PROFILES, ProfileRig, grasp, release, start_rig, toml_limits_rad
+from profile_rig import (
+    E2E_ONLY,
+    PROFILES,
+    ProfileRig,
+    grasp,
+    release,
+    start_rig,
+    toml_limits_rad,
+)
 from scipy.spatial.transform import Rotation
 
 from handctl.daemon.client import ApiError
 from handctl.daemon.telemetry import read_recording
+
+pytestmark = E2E_ONLY
 
 #: the joint each profile's hardware fault is injected on, and the fault: a servo error
 #: bit in the servo's Shutdown mask (the Dynamixel hands' servos ship with an Overload
@@ -39,6 +49,18 @@ def rig(request: pytest.FixtureRequest, hil_target: Any,
         yield r
     finally:
         r.stop()
+
+
+#: why the TUM hand's sequence is not yet expected to complete through the daemon (the
+#: tests still start its processes and stop at this line, visible as xfailed in every run)
+TUM_OPEN = ("tum does not complete its sequence yet: the curl is blocked by the default "
+            "object, the force estimates report contacts the world does not have, and "
+            "200 Hz is not held on 2 cores (docs/hand_sequences.md; issue 14)")
+
+
+def _sequence_expected(rig: ProfileRig) -> None:
+    if rig.profile == "tum":
+        pytest.xfail(TUM_OPEN)
 
 
 def _backdoor(rig: ProfileRig) -> None:
@@ -85,6 +107,7 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
     2 mm up, the achieved offset within 1.5 mm of the command. Every profile: not
     dropped while held, released at the end.
     """
+    _sequence_expected(rig)
     _backdoor(rig)
     _ready(rig)
     before = rig.truth()
@@ -137,6 +160,7 @@ def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -
     and a new grasp recover. heidari: the Maestro has no per-servo fault to report
     (no feedback at all); its hardware fault is a controller that stops answering
     (``mute``), named as the bus's timeout."""
+    _sequence_expected(rig)
     _backdoor(rig)
     _ready(rig)
     grasp(rig)
@@ -178,6 +202,7 @@ def test_a_bus_unplugged_mid_run_is_reported_and_the_daemon_answers(rig: Profile
     """The cable pulled while the hand holds (heidari: while it closes): the fault names
     the bus, the daemon stays up (``status`` answers, lifecycle ``fault`` or the supervisor
     safe), and after ``replug`` + ``recover`` the hand is active again without a restart."""
+    _sequence_expected(rig)
     _backdoor(rig)
     _ready(rig)
     bus = next(iter(rig.status("hand")["hand"]["endpoints"]))

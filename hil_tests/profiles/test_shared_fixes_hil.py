@@ -15,6 +15,7 @@ from daemon_rig import dxl_group
 
 from firmware_sim.devices.dynamixel import SimulatedDynamixelBus
 from handctl.actuator import Setpoint
+from handctl.errors import DeviceError
 
 pytestmark = pytest.mark.backdoor("dynamixel")
 
@@ -40,10 +41,9 @@ def test_enable_after_a_fired_bus_watchdog_clears_it() -> None:
 
 
 def test_a_hold_with_a_servo_that_does_not_answer_holds_the_others() -> None:
-    """Was: the hold raised ("hold: 1 joint(s) not read, their goals unchanged") and the
-    daemon faulted the whole hand on one missed reply (every transient hold of a loaded
-    bus); now the servos read hold at their present position, the silent one keeps its
-    last goal, and nothing is raised."""
+    """The servos read hold at their present position, the silent one keeps its last
+    goal, and the caller is told which one was not read (the daemon turns that into a
+    warning: hil_tests/daemon/test_hold_action_hil.py)."""
     sim = SimulatedDynamixelBus(model="XM430-W350", ids=[1, 2, 3], baud=1_000_000)
     try:
         act = dxl_group(sim.path)
@@ -54,7 +54,8 @@ def test_a_hold_with_a_servo_that_does_not_answer_holds_the_others() -> None:
             time.sleep(0.3)
             goal2 = sim.servos[2].read_item("Goal Position")
             sim.servos[2].muted = True
-            act.hold()                                    # was: DeviceError
+            with pytest.raises(DeviceError, match="servo 2"):
+                act.hold()
             act.read(time.monotonic() + 0.5)
             for i in (1, 3):
                 servo = sim.servos[i]

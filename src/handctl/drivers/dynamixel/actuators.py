@@ -25,7 +25,8 @@ direction); this adapter turns the contract's calls into bus traffic:
   that says the joint is not at it. The goals of every position-mode joint go
   out in one SYNC_WRITE (joints not commanded keep their last goal).
 * :meth:`enable` sets the configured mode (torque off first: it is an EEPROM
-  item), gains and current limit, puts Goal Position at the present position
+  item), gains and current limit, puts Goal Position at the present position (at
+  the nearest limit for a joint that starts outside its limits)
   and turns torque on: the joints do not jump (bumpless).
 * :meth:`safe_stop` holds or turns torque off (the policy given at
   construction); :meth:`recover` reboots a shut-down servo and restores its
@@ -42,7 +43,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from handctl.actuator import Fault, FaultKind, SafeState, Sample, Setpoint, check_setpoints
-from handctl.errors import LimitError
+from handctl.errors import DeviceError, LimitError
 from protocols.dynamixel.items import (
     BUS_WATCHDOG_MAX,
     BUS_WATCHDOG_UNIT_S,
@@ -126,7 +127,8 @@ class DynamixelActuators:
         return problems
 
     def enable(self) -> None:
-        """Configured mode, gains and current limit; Goal Position = present; torque on."""
+        """Configured mode, gains and current limit; Goal Position = present (or the nearest
+        limit, when the joint starts outside its limits); torque on."""
         bus = self.bus
         goals = []
         for j in self.config:
@@ -147,8 +149,20 @@ class DynamixelActuators:
                 low, high = sorted((j.zero + j.sign * j.lower, j.zero + j.sign * j.upper))
                 bus.set_limit(sid, "Goal Position", low, high)
                 present = bus.read(sid, "Present Position")
-                bus.write(sid, "Goal Position", present)  # refused if outside the limits
-                goals.append(j.sign * (table.from_raw("Present Position", present) - j.zero))
+                goal = min(max(table.from_raw("Present Position", present), low), high)
+                raw = table.to_raw("Goal Position", goal)
+                if goal != table.from_raw("Present Position", present):
+                    # outside its limits at start (a tendon unwound past "open" by a
+                    # release's overshoot): the goal is the nearest limit, so the joint
+                    # comes back into range at its profile speed instead of the hand
+                    # refusing to start; one tick inward where rounding fell outside
+                    tick = 1 if goal == low else -1
+                    for _ in range(3):
+                        if self._inside(sid, raw):
+                            break
+                        raw += tick
+                bus.write(sid, "Goal Position", raw)  # refused if outside the limits
+                goals.append(j.sign * (table.from_raw("Goal Position", raw) - j.zero))
             elif j.mode == OperatingMode.VELOCITY:
                 bus.write(sid, "Goal Velocity", 0)
             else:
@@ -159,6 +173,13 @@ class DynamixelActuators:
         self._alerts.clear()
         if self._position_rows:
             self._goals = np.array(goals)
+
+    def _inside(self, servo_id: int, raw: int) -> bool:
+        try:
+            self.bus.check_limits(servo_id, "Goal Position", raw)
+        except LimitError:
+            return False
+        return True
 
     # ------------------------------------------------------------ the cycle
     def read(self, deadline: float) -> Sample:
@@ -262,10 +283,14 @@ class DynamixelActuators:
             servo = self._zero[rows] + self._sign[rows] * goals
             self._writer().write(servo)
             self._goals = goals
-        # Joints this read missed keep their goals: that is a hold too (they were the last
-        # commanded, at most one control step from where the joint is). Raising here made
-        # the daemon fault the whole hand on one missed reply of a loaded bus; the missed
-        # reads are reported by the reads themselves.
+        # Joints this read missed keep their goals (the last commanded, at most one control
+        # step from where the joint is) and the caller is told which: the daemon reports
+        # it as a warning and leaves the escalation to the supervisor's monitor
+        # (daemon/operations.py), a script sees the error naming the servo.
+        unread = [f for f in sample.faults if f.kind in ("timeout", "corrupt")]
+        if unread:
+            raise DeviceError(f"hold: {len(unread)} joint(s) not read, their goals unchanged: "
+                              + "; ".join(f.message for f in unread), device=self.name)
 
     def safe_stop(self) -> None:
         """The configured safe state: hold, or torque off on every joint."""
