@@ -149,13 +149,15 @@ class DynamixelActuators:
                 low, high = sorted((j.zero + j.sign * j.lower, j.zero + j.sign * j.upper))
                 bus.set_limit(sid, "Goal Position", low, high)
                 present = bus.read(sid, "Present Position")
-                goal = min(max(table.from_raw("Present Position", present), low), high)
-                raw = table.to_raw("Goal Position", goal)
-                if goal != table.from_raw("Present Position", present):
+                here = table.from_raw("Present Position", present)
+                goal = min(max(here, low), high)
+                raw = present
+                if goal != here:
                     # outside its limits at start (a tendon unwound past "open" by a
                     # release's overshoot): the goal is the nearest limit, so the joint
                     # comes back into range at its profile speed instead of the hand
                     # refusing to start; one tick inward where rounding fell outside
+                    raw = table.to_raw("Goal Position", goal)
                     tick = 1 if goal == low else -1
                     for _ in range(3):
                         if self._inside(sid, raw):
