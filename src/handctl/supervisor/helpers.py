@@ -15,7 +15,7 @@ from typing import Any, ClassVar, Literal
 from handctl.actuator import Joint
 from handctl.supervisor.api import Observation
 from handctl.supervisor.params import FaultParams
-from handctl.supervisor.signals import step_toward
+from handctl.supervisor.signals import Debounce, StallDetector, step_toward
 
 
 class PhaseHelpers:
@@ -34,6 +34,8 @@ class PhaseHelpers:
     hand_name: ClassVar[str]
     _leaf: str
     _top: str
+    resumed_by: str
+    paused_for_s: float
 
     # -- helpers for the sequences ------------------------------------------------------------
     def value(self, joint: str, what: Literal["position", "velocity", "effort"]) -> float:
@@ -57,6 +59,21 @@ class PhaseHelpers:
         out = step_toward(current, target, rate_per_s * self.dt_s)
         self.setpoint[joint] = out
         return out
+
+    def carry(self, *detectors: StallDetector | Debounce) -> None:
+        """In a ``resume_<phase>`` hook: keep the detectors' dwells across a transient hold.
+
+        A thaw (the monitor's hold cleared) continues the dwell that was in
+        progress, without counting the paused time: a reset here let holds that
+        repeat faster than the dwell keep a contact or a slip from ever being
+        detected. After a reboot (``recovered``) the servo's state is new, so the
+        dwells start again.
+        """
+        for d in detectors:
+            if self.resumed_by == "thaw":
+                d.carry(self.paused_for_s)
+            else:
+                d.reset()
 
     def in_phase_s(self, phase: str | None = None) -> float:
         """How long the present (or named) phase has lasted, s."""

@@ -19,7 +19,6 @@ test.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -28,7 +27,6 @@ from statemachine import StateChart
 from handctl.actuator import Setpoint
 from handctl.errors import LimitError
 from handctl.hands.ruth_model import RuthModel
-from handctl.manipulation.ruth_map import ManipulationPlan, PlanningError
 from handctl.supervisor.params import FaultParams
 from handctl.supervisor.phases import HandSpec, guard
 from handctl.supervisor.requests import RequestError
@@ -37,17 +35,13 @@ from handctl.supervisor.ruth_chart import (
     TENDON,
     RuthChart,
     RuthGrasp,
+    RuthMove,
     RuthParams,
     grasp_check,
+    plan_move,
 )
 from handctl.supervisor.sequence import SequenceSupervisor
 from handctl.supervisor.signals import Debounce, StallDetector
-
-
-@dataclass(frozen=True)
-class _Move:
-    plan: ManipulationPlan
-    duration_s: float
 
 
 class RuthSupervisor(SequenceSupervisor[RuthParams]):
@@ -79,7 +73,7 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
         self.palm_target: tuple[float, float] | None = None
         self.radius_hint_mm: float | None = None
         self.current_a = self.params.grasp_current_a
-        self.move: _Move | None = None
+        self.move: RuthMove | None = None
         self.path_index = 0
         _ = model.manipulation_map  # build the map now, not in a control cycle
 
@@ -125,35 +119,9 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
         if "pose" not in values:
             raise RequestError("move_to", "pose", "required parameter missing")
         x, y, phi_deg = values["pose"]
-        current = list(self._palm_now())
-        try:
-            plan = self.model.manipulation_map.plan(
-                current, (x, y, math.radians(phi_deg)), self.params.path_step_rad,
-                max_distance_norm=self.params.max_pose_error_norm)
-        except (PlanningError, LimitError) as exc:
-            raise RequestError("move_to", "pose", str(exc)) from None
-        path = plan.path_rad
-        ok = self.model.assembles(path)
-        for k, row in enumerate(path):
-            if not ok[k]:
-                raise RequestError("move_to", "pose", f"waypoint {k} of {len(path) - 1}: the "
-                                   "five-bar does not assemble there")
-            try:
-                self.hand.check({PALM[0]: Setpoint(position=float(row[0])),
-                                 PALM[1]: Setpoint(position=float(row[1]))})
-            except LimitError as exc:
-                raise RequestError("move_to", "pose", f"waypoint {k} of {len(path) - 1}: "
-                                   f"{exc}") from None
-        samples = np.unique(np.linspace(0, len(path) - 1, self.params.path_checks + 1)
-                            .round().astype(int))
-        for k in samples:
-            check = grasp_check(self.model, float(path[k, 0]), float(path[k, 1]),
-                                self.grasp.radius_mm, self.params.min_closure_margin).run_all()
-            if not check.passed:
-                raise RequestError("move_to", "pose", f"the grasp would fail at waypoint {k} "
-                                   f"of {len(path) - 1}: {check.summary()}")
-        steps = len(path) - 1
-        move = _Move(plan, steps * self.params.path_step_rad / self.params.palm_speed_rad_s)
+        move = plan_move(self.model, self.hand, self.params, self.grasp.radius_mm,
+                         self._palm_now(), (x, y, phi_deg))
+        plan, steps = move.plan, len(move.plan.path_rad) - 1
 
         def apply() -> None:
             if self.state != "holding":
@@ -214,7 +182,9 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
         self.anchor(*PALM, TENDON)
         self.stall.reset()
 
-    resume_closing = enter_closing
+    def resume_closing(self) -> None:
+        self.anchor(*PALM, TENDON)
+        self.carry(self.stall)
 
     def act_closing(self) -> dict[str, Setpoint]:
         p = self.params
@@ -284,6 +254,10 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
         self.slip_watch.reset()
         self.anchor(*PALM)
 
+    def resume_holding(self) -> None:
+        self.anchor(*PALM)
+        self.carry(self.slip_watch)
+
     def act_holding(self) -> dict[str, Setpoint]:
         return {**self._squeeze(), **self._palm_hold()}
 
@@ -306,7 +280,7 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
         self.path_index = 0
 
     def resume_manipulating(self) -> None:
-        self.slip_watch.reset()
+        self.carry(self.slip_watch)
         if self.move is None:
             return
         path = self.move.plan.path_rad

@@ -3,7 +3,8 @@
 The chart is the explicit state machine: the sequence (a compound state
 with a history state, so a pause resumes where it stopped) inside the fault
 part shared by every hand (``docs/supervisor.md``). :func:`grasp_check` is
-the grasp test run before the object is held and along every planned path.
+the grasp test run before the object is held and along every planned path;
+:func:`plan_move` validates a ``move_to`` before anything moves.
 """
 
 from __future__ import annotations
@@ -12,11 +13,16 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from statemachine import HistoryState, State, StateChart
 
+from handctl.actuator import Setpoint
+from handctl.errors import LimitError
 from handctl.hands.ruth_model import RuthModel
+from handctl.manipulation.ruth_map import ManipulationPlan, PlanningError
 from handctl.supervisor.checks import StagedCheck
-from handctl.supervisor.phases import Phase
+from handctl.supervisor.phases import HandSpec, Phase
+from handctl.supervisor.requests import RequestError
 
 PALM = ("palm_left", "palm_right")
 TENDON = "tendon"
@@ -154,3 +160,50 @@ class RuthGrasp:
     goal_rad: float
     radius_mm: float
     check: StagedCheck
+
+
+@dataclass(frozen=True)
+class RuthMove:
+    """A validated ``move_to``: the planned path and how long it takes at the palm speed, s."""
+
+    plan: ManipulationPlan
+    duration_s: float
+
+
+def plan_move(model: RuthModel, hand: HandSpec, params: RuthParams, radius_mm: float,
+              palm_rad: tuple[float, float], pose: tuple[float, float, float]) -> RuthMove:
+    """Plan a ``move_to`` of the held object to ``pose`` = (x mm, y mm, φ deg).
+
+    The equal-step path from the palm cranks ``palm_rad`` is refused with a
+    :class:`RequestError` on the ``pose`` field when the map has no pose near
+    enough, a waypoint does not assemble or leaves the joint limits, or the
+    grasp (object radius ``radius_mm``) would fail at one of ``path_checks``
+    waypoints.
+    """
+    x, y, phi_deg = pose
+    try:
+        plan = model.manipulation_map.plan(list(palm_rad), (x, y, math.radians(phi_deg)),
+                                           params.path_step_rad,
+                                           max_distance_norm=params.max_pose_error_norm)
+    except (PlanningError, LimitError) as exc:
+        raise RequestError("move_to", "pose", str(exc)) from None
+    path = plan.path_rad
+    steps = len(path) - 1
+    ok = model.assembles(path)
+    for k, row in enumerate(path):
+        if not ok[k]:
+            raise RequestError("move_to", "pose", f"waypoint {k} of {steps}: the five-bar "
+                               "does not assemble there")
+        try:
+            hand.check({PALM[0]: Setpoint(position=float(row[0])),
+                        PALM[1]: Setpoint(position=float(row[1]))})
+        except LimitError as exc:
+            raise RequestError("move_to", "pose", f"waypoint {k} of {steps}: {exc}") from None
+    samples = np.unique(np.linspace(0, steps, params.path_checks + 1).round().astype(int))
+    for k in samples:
+        check = grasp_check(model, float(path[k, 0]), float(path[k, 1]), radius_mm,
+                            params.min_closure_margin).run_all()
+        if not check.passed:
+            raise RequestError("move_to", "pose", f"the grasp would fail at waypoint {k} of "
+                               f"{steps}: {check.summary()}")
+    return RuthMove(plan, steps * params.path_step_rad / params.palm_speed_rad_s)

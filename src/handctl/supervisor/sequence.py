@@ -25,8 +25,7 @@ after a pause).
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 from statemachine import StateChart
@@ -46,8 +45,7 @@ from handctl.supervisor.helpers import PhaseHelpers
 from handctl.supervisor.monitor import Assessment, Monitor
 from handctl.supervisor.params import FaultParams, describe
 from handctl.supervisor.phases import Edge, HandSpec, Phase, chart_edges
-from handctl.supervisor.requests import RequestError, check_params
-from handctl.supervisor.shared import SharedPart
+from handctl.supervisor.shared import SharedPart, _Cycle, _Pending
 
 P = TypeVar("P")
 #: priority of device actions when one cycle asks for several
@@ -56,20 +54,6 @@ _ACTION_RANK: dict[str, int] = {"none": 0, "enable": 1, "hold": 2, "recover": 3,
 MAX_TRANSITIONS_PER_STEP = 8
 #: events kept for ``status()``
 HISTORY = 50
-
-
-@dataclass
-class _Pending:
-    method: str
-    apply: Callable[[], None]
-
-
-@dataclass
-class _Cycle:
-    """What one step collects before it becomes a Decision."""
-
-    actions: list[Action] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
 
 
 class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
@@ -117,6 +101,9 @@ class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
         self._resume = {s: hook("resume_", s) for s in names}
         self._act = {s: hook("act_", s) for s in names}
         self._pending: deque[_Pending] = deque()
+        #: requests that met a transient hold: tried again each step until it clears
+        self._deferred: list[_Pending] = []
+        self._applying: _Pending | None = None
         self._history: deque[Event] = deque(maxlen=HISTORY)
         self._cycle = _Cycle()
         self.obs: Observation | None = None
@@ -131,6 +118,9 @@ class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
         self.recover_joints: tuple[str, ...] = ()
         self.recoveries = 0
         self.paused_phase = ""
+        self._left_active_s = 0.0
+        self.resumed_by = ""                      # the event of the last resume (thaw, recovered)
+        self.paused_for_s = 0.0                   # how long that pause lasted, s
         self._clear_since: float | None = None
         self._leaf, self._top = self._where()
         self.outcome = ""                         # how the last sequence attempt ended
@@ -142,20 +132,6 @@ class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
         self._described = {"params": describe(self.params), "faults": describe(self.faults)}
 
     # -- the daemon's view ------------------------------------------------------------------
-    def request(self, method: str, params: Mapping[str, Any]) -> dict[str, Any]:
-        """Validate a request against the profile and the present state; queue it.
-
-        Raises :class:`RequestError` before anything moves; an accepted request
-        takes effect at the next :meth:`step`. Safe to call from another thread.
-        """
-        values = check_params(method, params, self.hand_name)
-        handler = getattr(self, f"_request_{method}", None)
-        if handler is None:
-            raise RequestError(method, None, f"not served by the {self.hand_name} hand")
-        apply, reply = handler(values)
-        self._pending.append(_Pending(method, apply))
-        return {"accepted": True, "method": method, "state": self._leaf, **reply}
-
     def step(self, obs: Observation) -> Decision:
         """One control cycle; a bug inside latches the safe state instead of raising."""
         if self._broken:
@@ -196,8 +172,11 @@ class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
         else:
             self._clear_since = None
         self._monitor_transitions(a)
+        retry, self._deferred = self._deferred, []
+        for pending in retry:
+            self._apply(pending, retried=True)
         while self._pending:
-            self._pending.popleft().apply()
+            self._apply(self._pending.popleft())
         self._run_guards()
         setpoints: dict[str, Setpoint] = {}
         if self._top == "active":
@@ -279,7 +258,10 @@ class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
         self._leaf, self._top = self._where()
         if old_top == "active" and self._top != "active":
             self.paused_phase = source
+            self._left_active_s = self.t_s
         resumed = event in ("thaw", "recovered") and self._leaf == self.paused_phase
+        if resumed:
+            self.resumed_by, self.paused_for_s = event, self.t_s - self._left_active_s
         for state in self.chart.configuration:
             if state.id in before:
                 continue

@@ -5,23 +5,39 @@ out to keep one job per module): the guards of the shared fault part
 (``healthy``, ``hold_cleared``, ``reboot_due``, ``recovery_done``,
 ``resume_ok``) and the request handlers of ``grasp``, ``release``, ``stop`` and
 ``emergency_stop``, whose semantics ``docs/supervisor.md`` gives. A handler
-validates in the caller's thread and returns the ``apply`` that the next
-``step`` runs.
+validates in the caller's thread (:meth:`SharedPart.request`) and returns the
+``apply`` that the next ``step`` runs; a request that meets a transient hold
+waits for it to clear (:meth:`SharedPart._drop`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, Literal
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
 
-from handctl.supervisor.api import SEVERITY_ORDER, Event, Observation
+from handctl.supervisor.api import SEVERITY_ORDER, Action, Event, Observation
 from handctl.supervisor.monitor import Assessment
 from handctl.supervisor.params import FaultParams
 from handctl.supervisor.phases import guard
-from handctl.supervisor.requests import RequestError
+from handctl.supervisor.requests import RequestError, check_params
 
-if TYPE_CHECKING:
-    from handctl.supervisor.sequence import _Cycle
+
+@dataclass
+class _Pending:
+    method: str
+    apply: Callable[[], None]
+    #: the request is waiting for a transient hold to clear (told once)
+    waiting: bool = False
+
+
+@dataclass
+class _Cycle:
+    """What one step collects before it becomes a Decision."""
+
+    actions: list[Action] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
 
 
 class SharedPart:
@@ -32,6 +48,9 @@ class SharedPart:
     _guard_values: dict[str, dict[str, Any]]
     _events_from: dict[str, set[str]]
     _cycle: _Cycle
+    _pending: deque[_Pending]
+    _deferred: list[_Pending]
+    _applying: _Pending | None
     _clear_since: float | None
     _leaf: str
     _top: str
@@ -45,6 +64,7 @@ class SharedPart:
     recoveries: int
     paused_phase: str
     reason: str
+    hand_name: ClassVar[str]
 
     def fire(self, event: str, values: dict[str, Any] | None = None, message: str = "") -> None:
         raise NotImplementedError
@@ -57,6 +77,33 @@ class SharedPart:
 
     def can_resume(self, phase: str) -> tuple[bool, dict[str, Any]]:
         raise NotImplementedError
+
+    def request(self, method: str, params: Mapping[str, Any]) -> dict[str, Any]:
+        """Validate a request against the profile and the present state; queue it.
+
+        Raises :class:`RequestError` before anything moves; an accepted request
+        takes effect at the next :meth:`step`. Safe to call from another thread.
+        """
+        values = check_params(method, params, self.hand_name)
+        handler = getattr(self, f"_request_{method}", None)
+        if handler is None:
+            raise RequestError(method, None, f"not served by the {self.hand_name} hand")
+        apply, reply = handler(values)
+        self._pending.append(_Pending(method, apply))
+        return {"accepted": True, "method": method, "state": self._leaf, **reply}
+
+    def _apply(self, pending: _Pending, retried: bool = False) -> None:
+        """Run an accepted request's ``apply``; a deferred one only while it can still apply."""
+        if retried and self._top not in ("active", "fault_hold"):
+            self._cycle.events.append(Event(
+                self.t_s, "request", f"{pending.method} dropped: the hand went to {self._top} "
+                f"({self.reason}) before it applied; send it again"))
+            return
+        self._applying = pending
+        try:
+            pending.apply()
+        finally:
+            self._applying = None
 
     # -- shared guards -----------------------------------------------------------------------
     @guard
@@ -97,6 +144,7 @@ class SharedPart:
     def _request_emergency_stop(self, values: dict[str, Any]) -> tuple[Callable[[], None],
                                                                      dict[str, Any]]:
         def apply() -> None:
+            self._cancel_deferred("emergency_stop")
             if self._top != "stopped":
                 self.reason = "emergency_stop requested"
                 self.fire("latch", {}, "emergency_stop: safe state, latched")
@@ -105,6 +153,7 @@ class SharedPart:
 
     def _request_stop(self, values: dict[str, Any]) -> tuple[Callable[[], None], dict[str, Any]]:
         def apply() -> None:
+            self._cancel_deferred("stop")
             if "halt" in self._events_from.get(self._leaf, ()):
                 self.fire("halt", {}, f"stop requested in {self._leaf}")
         return apply, {"effect": "motion halted at the next step; a held object stays held"}
@@ -154,5 +203,28 @@ class SharedPart:
         return apply, {"effect": "opening at the next step"}
 
     def _drop(self, method: str) -> None:
+        """A request's ``apply`` found the hand elsewhere than where it was accepted.
+
+        In a transient hold (the monitor froze the hand on late or stale data,
+        ``hold_cause == "monitor"``) the request waits and is tried again each
+        step: the hold resumes where it paused, where the request applies. It is
+        dropped, with an event saying so, when the hand has moved on, the hold
+        escalates to the safe state, or ``stop``/``emergency_stop`` arrives.
+        """
+        pending = self._applying
+        if pending is not None and self._top == "fault_hold" and self.hold_cause == "monitor":
+            self._deferred.append(pending)
+            if not pending.waiting:
+                pending.waiting = True
+                self._cycle.events.append(Event(
+                    self.t_s, "request", f"{method} waits: the hand holds ({self.reason}); "
+                    "it applies when the hold clears"))
+            return
         self._cycle.events.append(Event(self.t_s, "request", f"{method} dropped: the hand "
                                         f"moved on to {self._leaf} before it applied"))
+
+    def _cancel_deferred(self, method: str) -> None:
+        for pending in self._deferred:
+            self._cycle.events.append(Event(self.t_s, "request", f"{pending.method} dropped: "
+                                            f"{method} requested before it applied"))
+        self._deferred.clear()

@@ -45,6 +45,11 @@ class StallDetector:
         """How long the present stall has lasted, s (0 if none)."""
         return 0.0 if self.since_s is None else t_s - self.since_s
 
+    def carry(self, paused_s: float) -> None:
+        """Keep the dwell in progress across a pause of ``paused_s`` (not counted)."""
+        if self.since_s is not None:
+            self.since_s += paused_s
+
 
 class Debounce:
     """A condition that counts only after it has held continuously for ``dwell_s``."""
@@ -68,6 +73,11 @@ class Debounce:
     def held_s(self, t_s: float) -> float:
         """How long the condition has held, s (0 if it does not)."""
         return 0.0 if self.since_s is None else t_s - self.since_s
+
+    def carry(self, paused_s: float) -> None:
+        """Keep the dwell in progress across a pause of ``paused_s`` (not counted)."""
+        if self.since_s is not None:
+            self.since_s += paused_s
 
 
 def step_toward(current: float, target: float, max_step: float) -> float:

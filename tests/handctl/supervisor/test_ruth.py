@@ -482,3 +482,105 @@ def test_a_resume_whose_read_missed_the_palm_keeps_the_waypoint(rig):
     feed.position[:2] = kept
     feed.run(sup, 2000, plant, until=lambda: sup.state == "holding")
     assert sup.state == "holding"
+
+
+def _hold_and_clear(sup, feed, plant, clear_steps):
+    """One transient hold (a palm servo's data stops), then ``clear_steps`` cycles clear."""
+    feed.frozen = {"palm_left"}
+    feed.run(sup, 40, until=lambda: sup.top == "fault_hold")
+    assert sup.top == "fault_hold" and sup.hold_cause == "monitor"
+    feed.frozen = set()
+    feed.run(sup, 100, plant, until=lambda: sup.top == "active")
+    assert sup.top == "active"
+    feed.run(sup, clear_steps, plant)
+
+
+def test_holds_repeating_faster_than_the_dwell_do_not_hide_the_contact(rig):
+    sup, feed, plant = rig
+    feed.step(sup, plant)
+    sup.request("grasp", {})
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "closing")
+    # close until the tendon stalls on the object with the current at its limit
+    feed.run(sup, 2000, plant, until=lambda: sup.stall.since_s is not None)
+    assert sup.state == "closing"
+    dwell_steps = int(sup.params.contact_dwell_s / feed.dt_s)
+    for _ in range(4):           # each window of stall is shorter than the dwell
+        if sup.state != "closing":
+            break
+        _hold_and_clear(sup, feed, plant, dwell_steps // 2)
+    assert any(e.source == "closing" and e.target == "checking" for e in feed.events()), \
+        [(e.source, e.target, e.message) for e in feed.events()][-8:]
+    contact = next(e for e in feed.events() if e.source == "closing" and e.target == "checking")
+    values = contact.values["contact_detected"]
+    assert values["still_s"] >= values["dwell_s"] and values["current_a"] >= \
+        values["threshold_a"]
+
+
+def test_a_slip_is_seen_through_holds_that_repeat_faster_than_its_dwell(rig):
+    sup, feed, plant = rig
+    to_holding(sup, feed, plant)
+    dwell_steps = int(sup.params.slip_dwell_s / feed.dt_s)
+
+    def slipping(d):  # the object is gone: the tendon pushes on nothing
+        plant(d, blocked=None)
+
+    feed.run(sup, dwell_steps // 2, slipping)
+    for _ in range(4):
+        if sup.top != "active":
+            break
+        feed.frozen = {"palm_left"}
+        feed.run(sup, 40, until=lambda: sup.top == "fault_hold")
+        feed.frozen = set()
+        feed.run(sup, 100, slipping, until=lambda: sup.top == "active")
+        feed.run(sup, dwell_steps // 2, slipping, until=lambda: sup.top != "active")
+    assert any(e.message.startswith("slip") or "slip" in e.message for e in feed.events()
+               if e.target == "fault_hold"), [e.message for e in feed.events()][-6:]
+    assert sup.hold_cause == "sequence"
+
+
+def test_a_request_accepted_just_before_a_transient_hold_waits_for_it(rig):
+    sup, feed, plant = rig
+    to_holding(sup, feed, plant)
+    x, y, phi = MODEL.pose(START["palm_left"], START["palm_right"])
+    sup.request("move_to", {"pose": [x + 3.0, y + 3.0, math.degrees(phi)]})
+    feed.lateness_s = 0.06          # the next cycle is late: the monitor holds first
+    feed.step(sup, plant)
+    feed.lateness_s = 0.0
+    assert sup.top == "fault_hold"
+    assert any("move_to waits" in e.message for e in feed.events("request"))
+    feed.run(sup, 200, plant, until=lambda: sup.state == "manipulating")
+    assert sup.state == "manipulating"
+    feed.run(sup, 3000, plant, until=lambda: sup.state == "holding")
+    assert sup.state == "holding" and not any("dropped" in e.message
+                                               for e in feed.events("request"))
+
+
+def test_a_waiting_request_is_dropped_by_stop_or_by_the_safe_state(rig):
+    sup, feed, plant = rig
+    to_holding(sup, feed, plant)
+    x, y, phi = MODEL.pose(START["palm_left"], START["palm_right"])
+    pose = {"pose": [x + 3.0, y + 3.0, math.degrees(phi)]}
+
+    def late_step():  # the next cycle is late: the monitor holds before the request applies
+        feed.lateness_s = 0.06
+        feed.step(sup, plant)
+        feed.lateness_s = 0.0
+        assert sup.top == "fault_hold"
+
+    sup.request("move_to", pose)
+    late_step()
+    sup.request("stop", {})
+    feed.step(sup)
+    assert any("move_to dropped: stop requested" in e.message
+               for e in feed.events("request"))
+    feed.run(sup, 100, plant, until=lambda: sup.top == "active")
+    feed.run(sup, 20, plant)
+    assert sup.state == "holding"
+
+    sup.request("move_to", pose)
+    late_step()
+    feed.frozen = {"palm_left"}     # and then the data stops: the hold escalates
+    feed.run(sup, 400, until=lambda: sup.top == "safe")
+    assert sup.top == "safe"
+    assert any(e.message.startswith("move_to dropped: the hand went to safe")
+               for e in feed.events("request"))
