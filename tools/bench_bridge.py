@@ -26,10 +26,10 @@ from typing import Any
 from handctl.daemon.client import DaemonClient
 from handctl.fleet.client import FleetClient
 from handctl.fleet.launch import (
-    DaemonProcess,
     activate,
     free_port,
     hand_config,
+    hand_daemon,
     loaded_profile,
     planner_config,
 )
@@ -61,8 +61,10 @@ def _window(sim: SimulatorProcess, args: argparse.Namespace, tmp: Path, bridge: 
     sock = tmp / f"d{k}.sock"
     zcfg = hand_config(tmp / f"h{k}.json5", port) if bridge else None
     states = [0]
-    with DaemonProcess.for_hand(prof, eps, sock, zenoh=zcfg, name="h", rate_hz=args.rate,
-                                state_hz=args.state_hz, activate=False) as daemon:
+    daemon = hand_daemon(prof, eps, sock, zenoh=zcfg, name="h", rate_hz=args.rate,
+                         state_hz=args.state_hz, activate=False)
+    daemon.launch(60.0)
+    with daemon:
         fleet = None
         if bridge:
             fleet = FleetClient(planner_config(tmp / f"pl{k}.json5", [port]))

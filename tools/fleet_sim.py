@@ -40,13 +40,13 @@ from typing import Any
 import numpy as np
 
 from handctl.daemon.client import ApiError
+from handctl.demo.session import ChildFailed, DaemonProcess
 from handctl.fleet.client import FleetClient
 from handctl.fleet.launch import (
-    DaemonProcess,
-    LaunchError,
     activate,
     free_port,
     hand_config,
+    hand_daemon,
     loaded_profile,
     planner_config,
 )
@@ -182,16 +182,15 @@ def run(n: int, profiles: list[str], args: argparse.Namespace, tmp: Path) -> dic
             prof = loaded_profile(ROOT / "configs" / f"{kinds[name]}.toml",
                                   tmp / f"{name}.toml", args.host_latency_ms)
             for left in range(2, -1, -1):  # configure may time out on a starved simulator
-                d = DaemonProcess.for_hand(prof, eps, tmp / f"{name}.sock",
-                                           zenoh=hand_config(tmp / f"{name}.json5",
-                                                             ports[name]),
-                                           name=name, state_hz=args.state_hz,
-                                           rate_hz=args.rate, activate=False)
+                d = hand_daemon(prof, eps, tmp / f"{name}.sock",
+                                zenoh=hand_config(tmp / f"{name}.json5", ports[name]),
+                                name=name, state_hz=args.state_hz, rate_hz=args.rate,
+                                activate=False)
                 daemons[name] = d
                 try:
-                    d.start()
+                    d.launch(60.0)
                     return
-                except LaunchError:
+                except ChildFailed:
                     if not left:
                         raise
                     restarts[name] = restarts.get(name, 0) + 1

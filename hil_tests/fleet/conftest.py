@@ -19,12 +19,13 @@ import pytest
 
 from handctl.backdoor import SimulatorBackdoor
 from handctl.daemon.client import ApiError, DaemonClient
+from handctl.demo.session import DaemonProcess
 from handctl.fleet.client import FleetClient
 from handctl.fleet.launch import (
-    DaemonProcess,
     activate,
     free_port,
     hand_config,
+    hand_daemon,
     loaded_profile,
     planner_config,
 )
@@ -65,9 +66,9 @@ def start_hand(tmp: Path, profile: str, name: str, **daemon: Any) -> Iterator[Fl
         daemon.setdefault("rate_hz", LOOP_HZ)
         daemon.setdefault("activate", False)  # activated below, again if the machine is slow
         daemon_profile = loaded_profile(profile_path, tmp / f"{name}.toml", HOST_LATENCY_MS)
-        proc = DaemonProcess.for_hand(daemon_profile, endpoints, sock,
-                                      zenoh=hand_config(tmp / f"{name}.json5", port),
-                                      name=name, **daemon)
+        proc = hand_daemon(daemon_profile, endpoints, sock,
+                           zenoh=hand_config(tmp / f"{name}.json5", port), name=name, **daemon)
+        proc.launch(60.0)
         with proc:
             with DaemonClient(sock, timeout_s=30.0) as local:
                 activate(local.call)

@@ -67,7 +67,7 @@ def test_a_frozen_then_killed_daemon_loses_its_token_and_the_other_hand_carries_
     time.sleep(0.5)
 
     t_stop = time.monotonic()
-    heidari.daemon.signal(signal.SIGSTOP)
+    heidari.daemon.send_signal(signal.SIGSTOP)
     frozen_s = watch.wait("heidari1", False, t_stop, FROZEN_WITHIN_S)
     assert frozen_s >= 0.5 * LEASE_MS / 1e3  # it is the lease, not something else
     # the other hand carried on: its state kept coming while this one was frozen
@@ -75,12 +75,12 @@ def test_a_frozen_then_killed_daemon_loses_its_token_and_the_other_hand_carries_
     assert fleet.alive() == {"ruth1"}
 
     t_cont = time.monotonic()
-    heidari.daemon.signal(signal.SIGCONT)  # the planner's connect retries find it
+    heidari.daemon.send_signal(signal.SIGCONT)  # the planner's connect retries find it
     back_s = watch.wait("heidari1", True, t_cont, 10.0)
     assert fleet.call("heidari1", "status", {"sections": ["lifecycle"]})
 
     t_kill = time.monotonic()
-    heidari.daemon.signal(signal.SIGKILL)
+    heidari.daemon.send_signal(signal.SIGKILL)
     killed_s = watch.wait("heidari1", False, t_kill, KILLED_WITHIN_S)
     t_call = time.monotonic()
     with pytest.raises(ConnectionFailed, match="nothing on the network serves it"):

@@ -256,12 +256,27 @@ class DaemonProcess:
         """True while the daemon runs."""
         return self.child.alive
 
+    @property
+    def pid(self) -> int:
+        """The daemon's process id (once launched)."""
+        pid = self.child.pid
+        if pid is None:
+            raise ChildFailed("daemon", "not started")
+        return pid
+
+    def send_signal(self, signum: int) -> None:
+        """Send ``signum`` to the daemon while it runs (tests: SIGSTOP, SIGKILL)."""
+        if self.child.alive and self.child.proc is not None:
+            self.child.proc.send_signal(signum)
+
     def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 20.0) -> int | None:
         """Close the clients, signal the daemon (SIGTERM: safe state, recording
-        finished), wait, SIGKILL if it does not exit; returns its exit status."""
+        finished), wait, SIGKILL if it does not exit; returns its exit status. A
+        daemon a test froze (SIGSTOP) is continued first, so it can stop cleanly."""
         for c in self._clients:
             c.close()
         self._clients.clear()
+        self.send_signal(signal.SIGCONT)
         return self.child.stop(sig, timeout_s)
 
     def __enter__(self) -> DaemonProcess:

@@ -1,31 +1,22 @@
 """Start hand daemons with a zenoh bridge as child processes (fleet simulation, HIL tests).
 
-:class:`DaemonProcess` runs ``handctl daemon --profile ... --zenoh CONFIG`` (``python -m
-handctl.cli daemon``) and waits for its ``READY {json}`` line, as
-:class:`handctl.simlaunch.SimulatorProcess` does for a simulator; :func:`hand_config`
-writes a daemon's zenoh config (loopback port of its own) and :func:`planner_config`
-the planner's, which names every daemon it connects to. The demo's own launcher
-(``handctl.demo.session``) does the same for a single hand; this one adds the bridge
-options and the ports.
+:func:`hand_daemon` gives the one daemon launcher of the project
+(:class:`handctl.demo.session.DaemonProcess`: ``handctl daemon`` as a child that
+announces ``READY {json}``, dies with its parent, stops with SIGTERM) with the bridge
+options; :func:`hand_config` writes a daemon's zenoh config (loopback port of its own)
+and :func:`planner_config` the planner's, which names every daemon it connects to.
 """
 
 from __future__ import annotations
 
-import collections
 import json
-import os
-import select
-import signal
 import socket
-import subprocess
-import sys
-import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
-from handctl.errors import HandctlError
+from handctl.demo.session import DaemonProcess
 
 #: lease of the generated configs, as the shipped ones (configs/zenoh/*.json5)
 LEASE_MS = 3000
@@ -62,106 +53,25 @@ def planner_config(path: Path, ports: Sequence[int]) -> Path:
     return path
 
 
-class LaunchError(HandctlError):
-    """A child process did not come up."""
+def hand_daemon(profile: str | Path, endpoints: Mapping[str, Any], sock: Path, *,
+                zenoh: Path | None, name: str, state_hz: float | None = None,
+                rate_hz: float | None = None, activate: bool = True,
+                extra: Sequence[str] = ()) -> DaemonProcess:
+    """``handctl daemon`` for one fleet hand, not yet started (``launch()`` or ``with``).
 
-
-class DaemonProcess:
-    """``handctl daemon ARGS`` in the background; :attr:`ready` is its READY object."""
-
-    def __init__(self, args: Sequence[str], *, ready_timeout_s: float = 60.0) -> None:
-        self.args = list(args)
-        self.ready_timeout_s = ready_timeout_s
-        self.ready: dict[str, Any] = {}
-        self.proc: subprocess.Popen[str] | None = None
-        self.stderr_tail: collections.deque[str] = collections.deque(maxlen=50)
-        self._drainer: threading.Thread | None = None
-
-    @classmethod
-    def for_hand(cls, profile: str | Path, endpoints: dict[str, Any], sock: Path, *,
-                 zenoh: Path | None, name: str, state_hz: float | None = None,
-                 rate_hz: float | None = None, activate: bool = True,
-                 extra: Sequence[str] = ()) -> DaemonProcess:
-        args = ["--profile", str(profile), "--endpoints", json.dumps(endpoints),
-                "--socket", str(sock), "--no-record", "--log-format", "json",
-                "--log-level", "warning"]
-        if zenoh is not None:  # None: the same daemon without the bridge (comparisons)
-            args += ["--zenoh", str(zenoh), "--zenoh-name", name]
-        if activate:
-            args.append("--activate")
-        if state_hz is not None and zenoh is not None:
+    The demo's :class:`~handctl.demo.session.DaemonProcess` with the bridge options:
+    ``--zenoh CONFIG --zenoh-name NAME`` (``zenoh=None``: the same daemon without the
+    bridge, for comparisons), the loop rate, the bridge's state rate, no recording and
+    warnings-only JSON logs (N daemons on two cores).
+    """
+    args = ["--log-level", "warning"]
+    if zenoh is not None:
+        args += ["--zenoh", str(zenoh), "--zenoh-name", name]
+        if state_hz is not None:
             args += ["--zenoh-state-hz", f"{state_hz:g}"]
-        if rate_hz is not None:
-            args += ["--rate", f"{rate_hz:g}"]
-        return cls([*args, *extra])
-
-    @property
-    def pid(self) -> int:
-        assert self.proc is not None
-        return self.proc.pid
-
-    def start(self) -> dict[str, Any]:
-        cmd = [sys.executable, "-m", "handctl.cli", "daemon", *self.args]
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, env=env)
-        assert self.proc.stdout is not None and self.proc.stderr is not None
-        self._drainer = threading.Thread(target=self._drain, args=(self.proc.stderr,),
-                                         daemon=True, name="daemon-stderr")
-        self._drainer.start()
-        deadline = time.monotonic() + self.ready_timeout_s
-        line = ""
-        while time.monotonic() < deadline and self.proc.poll() is None:
-            ready, _, _ = select.select([self.proc.stdout], [], [], 0.2)
-            if ready:
-                line = self.proc.stdout.readline()
-                break
-        if not line.startswith("READY "):
-            self.stop()
-            tail = "\n".join(self.stderr_tail)
-            raise LaunchError(f"handctl daemon did not come up: {line.strip() or 'no READY'}"
-                              f"\n{tail}")
-        self.ready = json.loads(line[len("READY "):])
-        return self.ready
-
-    def _drain(self, stream: IO[str]) -> None:
-        for line in stream:
-            self.stderr_tail.append(line.rstrip("\n"))
-
-    @property
-    def running(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def signal(self, signum: int) -> None:
-        if self.running:
-            assert self.proc is not None
-            self.proc.send_signal(signum)
-
-    def stop(self, timeout_s: float = 15.0) -> int | None:
-        """SIGTERM (safe state, buses closed), SIGKILL if it does not end in time."""
-        proc = self.proc
-        if proc is None:
-            return None
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGCONT)  # a test may have frozen it
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(5.0)
-        if self._drainer is not None:
-            self._drainer.join(timeout=1.0)
-        if proc.stdout is not None:
-            proc.stdout.close()
-        return proc.returncode
-
-    def __enter__(self) -> DaemonProcess:
-        self.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
+    if rate_hz is not None:
+        args += ["--rate", f"{rate_hz:g}"]
+    return DaemonProcess(profile, endpoints, sock, None, [*args, *extra], activate=activate)
 
 
 def loaded_profile(src: str | Path, dst: Path, host_latency_ms: float) -> Path:
