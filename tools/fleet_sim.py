@@ -68,10 +68,10 @@ def ms(values: list[float]) -> dict[str, Any]:
 
 
 def sim_pid(sim: SimulatorProcess) -> int:
-    """The simulator child's pid (SimulatorProcess keeps its Popen private)."""
-    proc = sim._proc
-    assert proc is not None
-    return proc.pid
+    """The simulator child's pid (it has been started)."""
+    pid = sim.pid
+    assert pid is not None
+    return pid
 
 
 def cpu_s(pid: int) -> float:

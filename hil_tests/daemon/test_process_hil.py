@@ -151,13 +151,13 @@ def test_systemd_ready_and_watchdog_fed_only_while_healthy(make_daemon_process,
         # left like this) until the backstop has put the hand in fault, a state the
         # daemon reports and holds, and it feeds the watchdog again.
         assert d.sim is not None
-        os.kill(d.sim._proc.pid, signal.SIGSTOP)
+        os.kill(d.sim.pid, signal.SIGSTOP)
         t_freeze = time.monotonic()
         got.clear()
         try:
             drain(3.5)
         finally:
-            os.kill(d.sim._proc.pid, signal.SIGCONT)
+            os.kill(d.sim.pid, signal.SIGCONT)
         pings = [t - t_freeze for t, text in got if text == "WATCHDOG=1"]
         assert pings, "fed again once in fault"
         gaps = [b - a for a, b in itertools.pairwise([0.0, *pings])]

@@ -30,7 +30,7 @@ lock: the demo's own work (JSON, plotting, reading the recording) cannot delay a
 Both are context managers, and both stop on exit whatever happened, the daemon
 with SIGTERM (safe state, recording finished), the simulator with SIGINT. Each
 child runs in its own session and dies with its parent
-(:mod:`handctl.demo.children`), so Ctrl-C or a crash of the parent leaves no
+(:mod:`handctl.children`), so Ctrl-C or a crash of the parent leaves no
 process behind. A child that dies is reported as :class:`ChildFailed`: one line
 with the last lines of its stderr.
 """
@@ -45,8 +45,8 @@ from pathlib import Path
 from typing import Any
 
 from handctl.backdoor import SimulatorBackdoor
+from handctl.children import ChildFailed, ReadyChild, module_argv, parse_ready
 from handctl.daemon.client import ApiError, DaemonClient
-from handctl.demo.children import ChildFailed, ReadyChild, module_argv, parse_ready
 from handctl.hands.base import profile_path
 
 __all__ = ["ChildFailed", "DaemonProcess", "HandEndpoints", "SimulatedHandProcess",

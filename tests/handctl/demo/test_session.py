@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from handctl.demo.children import ChildFailed, ReadyChild, parse_ready
+from handctl.children import ChildFailed, ReadyChild, parse_ready
 from handctl.demo.session import DaemonProcess, HandEndpoints, SimulatedHandProcess
 
 
@@ -48,7 +48,7 @@ def test_a_child_dies_with_its_parent(tmp_path: Path) -> None:
     script = tmp_path / "parent.py"
     script.write_text(
         "import sys, time\n"
-        "from handctl.demo.children import ReadyChild\n"
+        "from handctl.children import ReadyChild\n"
         "c = ReadyChild('c', [sys.executable, '-c', "
         "'import time; print(\"READY {}\", flush=True); time.sleep(60)'])\n"
         "c.start()\n"
