@@ -107,9 +107,11 @@ def wait_for(c: DaemonClient, done: Callable[[str], bool], timeout_s: float,
         time.sleep(0.02)
 
 
-def bring_back(c: DaemonClient) -> None:
-    """After a failure: recover a faulted daemon, open the hand, wait for idle."""
-    with contextlib.suppress(ApiError, TimeoutError):
+def bring_back(c: DaemonClient) -> str:
+    """After a failure: recover a faulted daemon, activate it, open the hand, wait for
+    idle. Returns "" when the hand is back, else what stopped it (the next cycle tries
+    again)."""
+    try:
         life = state_of(c)[0]
         if life == "fault":
             c.call("recover")
@@ -119,6 +121,9 @@ def bring_back(c: DaemonClient) -> None:
         if state_of(c)[1] != "idle":
             c.call("release")
         wait_for(c, lambda s: s == "idle", 30.0)
+    except (ApiError, TimeoutError) as exc:
+        return str(exc)[:300]
+    return ""
 
 
 def one_cycle(c: DaemonClient, hold_s: float, timeout_s: float,
@@ -128,8 +133,8 @@ def one_cycle(c: DaemonClient, hold_s: float, timeout_s: float,
     back, ``world.catch``, or the opened hand drops it and the next grasp finds nothing)."""
     wait_for(c, lambda s: s == "idle", timeout_s)
     for _attempt in range(3):
-        # an accepted request is dropped if a transient hold is in force when it would
-        # apply ("grasp dropped: the hand moved on"): still idle after 3 s, ask again
+        # a grasp accepted just before a transient hold waits for it to clear; one that
+        # meets the safe state is dropped: still idle after 3 s, ask again
         c.call("grasp", {})
         with contextlib.suppress(TimeoutError):
             wait_for(c, lambda s: s != "idle", 3.0)
@@ -216,7 +221,9 @@ def soak(profile: str, cycles: int, block: int, hold_s: float, timeout_s: float,
                     one_cycle(c, hold_s, timeout_s, catch)
                 except (ApiError, TimeoutError) as exc:
                     failures.append({"cycle": k, "why": str(exc)[:300]})
-                    bring_back(c)
+                    stuck = bring_back(c)
+                    if stuck:
+                        failures[-1]["not_brought_back"] = stuck
                 done += 1
                 at.append(float(done))
                 for name, pid in pids.items():
@@ -226,6 +233,10 @@ def soak(profile: str, cycles: int, block: int, hold_s: float, timeout_s: float,
                     spans.append((block_t0, t_now))
                     counters.append(marks)
                     block_t0 = t_now
+                    # progress on stderr (stdout is the JSON result)
+                    print(f"[soak {profile}] {done}/{cycles} cycles, {len(failures)} "
+                          f"failed, daemon RSS {rss['daemon'][-1]:.1f} MB, "
+                          f"{time.monotonic() - t_start:.0f} s", file=sys.stderr, flush=True)
             if done % block:
                 t_now, marks = _mark(c)
                 spans.append((block_t0, t_now))

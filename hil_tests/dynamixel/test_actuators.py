@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from handctl.actuator import Actuators, Setpoint
-from handctl.drivers.dynamixel import StatusError
+from handctl.drivers.dynamixel import HardwareError, StatusError
 from handctl.drivers.dynamixel.actuators import DynamixelActuators, DynamixelJoint
 from handctl.errors import LimitError
 
@@ -177,6 +177,34 @@ def test_an_alert_outside_the_shutdown_mask_is_a_warning_with_valid_values(
     act.recover(act.joints[1].name)   # only a reboot clears the latched bit
     dxl.driver.write(servo, "Torque Enable", 0)
     dxl.driver.write(servo, "Shutdown", 0x34)
+
+
+@pytest.mark.backdoor("dynamixel")
+def test_enable_with_an_alert_outside_the_shutdown_mask_is_taken(dxl: DxlRig) -> None:
+    """A hand activated again while its tendon servo carries a latched Overload outside
+    Shutdown (a held current-limited grasp, then a release): the firmware kept torque
+    on, so the writes of ``enable`` are taken; they used to fail with HardwareError and
+    the daemon refused to activate until a reboot (found by tools/soak_hands.py). With
+    Overload in the mask the same writes still fail: that servo did shut down."""
+    assert dxl.sim is not None
+    _centre(dxl)
+    servo = dxl.ids[1]
+    dxl.driver.write(servo, "Torque Enable", 0)
+    dxl.driver.write(servo, "Shutdown", 0x14)   # factory 0x34 without Overload (EEPROM)
+    act = DynamixelActuators(dxl.driver, _joints(dxl.ids))
+    act.enable()
+    dxl.sim.servos[servo].inject_hardware_error(0x20)
+    act.enable()
+    assert dxl.driver.read(servo, "Torque Enable") == 1
+    assert servo in dxl.driver.alerts
+    act.recover(act.joints[1].name)
+    dxl.driver.write(servo, "Torque Enable", 0)
+    dxl.driver.write(servo, "Shutdown", 0x34)
+    act.enable()
+    dxl.sim.servos[servo].inject_hardware_error(0x20)
+    with pytest.raises(HardwareError, match="overload"):
+        act.enable()
+    act.recover(act.joints[1].name)
 
 
 @pytest.mark.backdoor("dynamixel")

@@ -222,6 +222,8 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
     def enter_checking(self) -> None:
         t1, t2 = self._palm_now()
         contact = self.value(TENDON, "position")
+        if not math.isfinite(contact):  # this cycle's read missed the tendon
+            contact = self.stall.reference
         radius = (self.radius_hint_mm if self.radius_hint_mm is not None
                   else self.model.object_radius_mm(t1, t2, contact))
         joint = self.joint[TENDON]
@@ -229,6 +231,12 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
         self.grasp = RuthGrasp(contact, min(max(goal, joint.lower), joint.upper), radius,
                                grasp_check(self.model, t1, t2, radius,
                                            self.params.min_closure_margin))
+
+    def resume_checking(self) -> None:
+        """After a hold: the contact was found before it; keep that grasp and its check
+        (recomputing it from a read that missed the tendon gave a NaN holding goal)."""
+        if self.grasp is None:
+            self.enter_checking()
 
     def act_checking(self) -> dict[str, Setpoint]:
         assert self.grasp is not None

@@ -584,3 +584,29 @@ def test_a_waiting_request_is_dropped_by_stop_or_by_the_safe_state(rig):
     assert sup.top == "safe"
     assert any(e.message.startswith("move_to dropped: the hand went to safe")
                for e in feed.events("request"))
+
+
+def test_a_hold_during_the_check_resumes_with_the_grasp_found_before_it(rig):
+    """Found by tools/soak_hands.py: a thaw into checking on a cycle whose read missed the
+    tendon recomputed the grasp from NaN, the holding goal was NaN, the setpoint was
+    refused and the hand froze for good (hold -> safe state)."""
+    sup, feed, plant = rig
+    feed.step(sup, plant)
+    sup.request("grasp", {})
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "checking")
+    assert sup.state == "checking" and sup.grasp is not None
+    goal = sup.grasp.goal_rad
+    feed.lateness_s = 0.06
+    feed.step(sup, plant)
+    feed.lateness_s = 0.0
+    assert sup.top == "fault_hold"
+    k = feed.i("tendon")
+    saved = feed.position[k]
+    feed.position[k] = math.nan          # the tendon's reads miss while the hold clears
+    feed.faults = [Fault("tendon", "timeout", "no reply")]
+    d = feed.run(sup, 100, until=lambda: sup.top == "active")
+    assert sup.state == "checking" and sup.grasp is not None and sup.grasp.goal_rad == goal
+    assert "tendon" not in d.setpoints or math.isfinite(d.setpoints["tendon"].position)
+    feed.position[k], feed.faults = saved, []
+    feed.run(sup, 200, plant, until=lambda: sup.state == "holding")
+    assert sup.state == "holding", sup.status()["reason"]

@@ -176,14 +176,38 @@ class BusBase:
 
     def _check_status(self, reply: Reply, what: str, *, writing: bool) -> None:
         # A shut-down servo refuses writes (often as Result Fail + alert): the
-        # alert is the cause the user must act on, so it is reported first.
+        # alert is the cause the user must act on, so it is reported first. An
+        # alert whose causes are all outside the servo's Shutdown mask left torque on
+        # (e-manual, Shutdown (63)): the write was taken, the alert stays in
+        # ``alerts`` (reads report it) and the write does not fail.
         protocol = self.protocol
         if writing and is_alert(reply.error, protocol):
-            raise HardwareError(reply.id, self.hardware_error(reply.id), device=self.device)
+            # 2.0: the causes are Hardware Error Status; 1.0: the status byte's own bits,
+            # which the 1.0 Shutdown item uses too
+            bits = self.hardware_error(reply.id) if protocol == 2 else None
+            causes = bits if protocol == 2 else reply.error & alert_mask(protocol)
+            if causes is None or self._shuts_down(reply.id, causes):
+                raise HardwareError(reply.id, bits, device=self.device)
         if is_failure(reply.error, protocol):
             names = error_names(reply.error, protocol)
             raise StatusError(reply.id, reply.error, [f"{what}: {n}" for n in names],
                               protocol, device=self.device)
+
+    def _shuts_down(self, servo_id: int, causes: int) -> bool:
+        """Whether alert bits ``causes`` are in the servo's Shutdown mask (unknown: True)."""
+        table = self.tables.get(servo_id)
+        if table is None or "Shutdown" not in table:
+            return True
+        item = table.item("Shutdown")
+        try:
+            with self._supported(servo_id):
+                request = self.requests.read(servo_id, item.address, item.size)
+            reply = self.link.exchange(request)[0]
+        except DynamixelError:
+            return True
+        if len(reply.data) != item.size:
+            return True
+        return bool(causes & table.decode("Shutdown", reply.data))
 
     def hardware_error(self, servo_id: int) -> int | None:
         """Hardware Error Status (70) of ``servo_id``, or None if unreadable or Protocol 1.0."""
