@@ -277,6 +277,29 @@ def test_enable_outside_the_limits_aims_at_the_nearest_limit(dxl: DxlRig) -> Non
     assert abs(position[0] + 1.2) < 0.03
 
 
+def test_hold_of_a_joint_outside_its_limits_holds_at_the_nearest_limit(dxl: DxlRig) -> None:
+    """The supervisor's hold while a joint is still outside its limits (just enabled, or a
+    tendon past open after a release): the goal is the nearest limit, a pulse inside; the
+    goal at the present position was refused (LimitError) and the joint was not held
+    (found by tools/soak_hands.py: "hold incomplete ... outside 2048..6144")."""
+    bus = dxl.driver
+    servo = dxl.ids[0]
+    _centre(dxl)
+    bus.write(servo, "Torque Enable", 1)
+    bus.write(servo, "Goal Position", 2048 - 1200)   # about -105 deg from the joint's zero
+    for _ in range(100):
+        if abs(bus.read(servo, "Present Position") - (2048 - 1200)) < 20:
+            break
+        dxl.advance(0.05)
+    bus.write(servo, "Torque Enable", 0)
+    act = DynamixelActuators(bus, _joints(dxl.ids))   # limits -1.2..1.2 rad about 2048
+    act.enable()
+    act.hold()                                        # the joint is still outside
+    goal = bus.read(servo, "Goal Position")
+    low = bus.table(servo).to_raw("Goal Position", math.pi - 1.2)
+    assert 0 <= goal - low <= 2
+
+
 def test_safe_stop_torque_off_and_hold(dxl: DxlRig) -> None:
     _centre(dxl)
     act = DynamixelActuators(dxl.driver, _joints(dxl.ids), safe_state="torque_off")

@@ -9,12 +9,9 @@ direction); this adapter turns the contract's calls into bus traffic:
   silent servo reads NaN with a :class:`~handctl.actuator.Fault`; the servos
   after it in the chain (which stop answering with it) are read again without
   it, so the others still read. A servo with its alert bit set reads NaN and a
-  ``hardware`` fault (recoverable: :meth:`recover`) -- unless every bit of its
-  Hardware Error Status is outside the servo's Shutdown mask (read at
-  :meth:`enable`): then the firmware kept torque on (e-manual, Shutdown (63)),
-  the values are valid and the fault is a ``status`` warning. A hand that
-  grasps by current clears Overload from Shutdown, because a held current-limited
-  grasp is a stall at the limit and the firmware flags it (reference/dynamixel.md §4).
+  ``hardware`` fault (recoverable: :meth:`recover`) -- unless its causes are all
+  outside its Shutdown mask: torque stayed on, the values are valid and the fault
+  is a ``status`` warning (:mod:`.alerts`).
 * :meth:`command` checks every setpoint with
   :func:`~handctl.actuator.check_setpoints` and the joint's mode before
   anything is sent. Position modes (3, 4, 5) take ``position``; with
@@ -50,8 +47,9 @@ from protocols.dynamixel.items import (
     POSITION_MODES,
     OperatingMode,
 )
-from protocols.dynamixel.status import HARDWARE_ERROR_NAMES, alert_mask, describe_bits
+from protocols.dynamixel.status import alert_mask
 
+from .alerts import AlertVerdicts
 from .bus import DynamixelBus
 from .errors import CorruptPacketError, DynamixelError, DynamixelTimeout, StatusError
 from .fast import GroupReader, GroupWriter
@@ -99,12 +97,11 @@ class DynamixelActuators:
         self._position_rows = [k for k, j in enumerate(joints) if j.mode in POSITION_MODES]
         self._position_writer: GroupWriter | None = None
         self._goals: np.ndarray | None = None  # last Goal Position per position-mode joint, rad
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None  # see _hold_bounds
         self._last: Sample | None = None
         self._alert = alert_mask(bus.protocol)
-        #: Shutdown (63) per servo, read at enable() (absent: unknown, every alert shuts down)
-        self._shutdown: dict[int, int] = {}
         #: per servo with its alert set: (torque still on, text), until a reply without it
-        self._alerts: dict[int, tuple[bool, str]] = {}
+        self._alerts = AlertVerdicts(bus)
 
     # ------------------------------------------------------------ configuration
     def verify(self) -> list[str]:
@@ -170,7 +167,7 @@ class DynamixelActuators:
             else:
                 bus.write(sid, "Goal Current", 0)
             if "Shutdown" in table:
-                self._shutdown[sid] = bus.read(sid, "Shutdown")
+                self._alerts.shutdown[sid] = bus.read(sid, "Shutdown")
             bus.write(sid, "Torque Enable", 1)
         self._alerts.clear()
         if self._position_rows:
@@ -281,7 +278,11 @@ class DynamixelActuators:
             rows = self._position_rows
             present = sample.position[rows]
             known = np.isfinite(present)
-            goals = np.where(known, present, self._goals)
+            # a joint found outside its limits (a tendon unwound past "open" by a release's
+            # overshoot) holds at the nearest limit, a position pulse inside it: the goal
+            # at the present position would be refused and leave the joint unheld
+            lo, hi = self._hold_bounds()
+            goals = np.clip(np.where(known, present, self._goals), lo, hi)
             servo = self._zero[rows] + self._sign[rows] * goals
             self._writer().write(servo)
             self._goals = goals
@@ -293,6 +294,20 @@ class DynamixelActuators:
         if unread:
             raise DeviceError(f"hold: {len(unread)} joint(s) not read, their goals unchanged: "
                               + "; ".join(f.message for f in unread), device=self.name)
+
+    def _hold_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per position-mode joint, its limits one Goal Position pulse inside, rad."""
+        if self._bounds is None:
+            lo, hi = [], []
+            for k in self._position_rows:
+                j, sid = self.joints[k], self.ids[k]
+                table = self.bus.table(sid)
+                pulse = abs(table.from_raw("Goal Position", 1)
+                            - table.from_raw("Goal Position", 0))
+                lo.append(j.lower + pulse)
+                hi.append(j.upper - pulse)
+            self._bounds = (np.array(lo), np.array(hi))
+        return self._bounds
 
     def safe_stop(self) -> None:
         """The configured safe state: hold, or torque off on every joint."""
@@ -307,7 +322,7 @@ class DynamixelActuators:
         if j is None:
             raise LimitError(f"unknown joint {joint!r}", device=self.name, unit=joint)
         report = recover(self.bus, j.servo_id)
-        self._alerts.pop(j.servo_id, None)
+        self._alerts.forget(j.servo_id)
         if self._goals is not None and j.mode in POSITION_MODES:
             table = self.bus.table(j.servo_id)
             present = table.from_raw("Present Position",
@@ -361,12 +376,12 @@ class DynamixelActuators:
         for k, (servo_id, alert, answered) in enumerate(zip(reader.ids, alerts, reader.ok,
                                                             strict=True)):
             if answered and alert:
-                torque_on, text = self._alert_state(servo_id)
+                torque_on, text = self._alerts.state(servo_id)
                 faults.append(self._fault(servo_id, "status" if torque_on else "hardware", text))
                 if torque_on:
                     alerts[k] = False  # the firmware kept torque on: the values are valid
             elif answered:
-                self._alerts.pop(servo_id, None)
+                self._alerts.forget(servo_id)
             elif reader.errors[k]:
                 faults.append(self._fault(servo_id, "status", "answered with an error number"))
         ok &= ~alerts
@@ -377,34 +392,6 @@ class DynamixelActuators:
         velocity[rows] = np.where(ok, sign * values[_VELOCITY], velocity[rows])
         effort[rows] = np.where(ok, sign * values[_CURRENT], effort[rows])
         stamp[rows] = np.where(ok, reader.stamp_s, stamp[rows])
-
-    def _alert_state(self, servo_id: int) -> tuple[bool, str]:
-        """(torque still on, text) for a servo whose reply carried the alert bit. The
-        Hardware Error Status is read once per alert (it latches until a reboot), not
-        every cycle."""
-        known = self._alerts.get(servo_id)
-        if known is not None:
-            return known
-        bits = self.bus.hardware_error(servo_id)
-        table = self.bus.tables.get(servo_id)
-        if bits is None and self.bus.protocol == 2 and table is not None and \
-                "Hardware Error Status" in table:
-            # The cause exists but its read got no valid reply (a lost reply on a loaded
-            # bus): that is no answer, so no verdict is remembered, and torque off is not
-            # assumed from it (that would NaN a servo that still holds, and a hand
-            # supervisor would reboot it, dropping what it holds). This status reply's
-            # values are real; the cause is asked again with the next alert.
-            return (True, "hardware alert, its cause not read (no reply to Hardware Error "
-                          "Status): asked again")
-        causes = ", ".join(describe_bits(bits, HARDWARE_ERROR_NAMES)) if bits else "unknown"
-        mask = self._shutdown.get(servo_id)
-        if bits and mask is not None and not bits & mask:
-            state = (True, f"hardware alert ({causes}), not in Shutdown 0x{mask:02X}: "
-                           "torque stays on")
-        else:
-            state = (False, f"hardware alert ({causes}): torque off until recover()")
-        self._alerts[servo_id] = state
-        return state
 
     def _fault(self, servo_id: int | None, kind: FaultKind, cause: object) -> Fault:
         j = self.config[self._index[servo_id]] if servo_id in self._index else None
