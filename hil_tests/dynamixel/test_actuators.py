@@ -255,19 +255,24 @@ def test_an_alert_whose_cause_got_no_reply_is_asked_again_not_torque_off(
     dxl.driver.write(servo, "Shutdown", 0x34)
 
 
-def test_enable_outside_the_limits_aims_at_the_nearest_limit(dxl: DxlRig) -> None:
-    """A joint that starts outside its limits (a tendon unwound past open) is not refused:
-    its goal is the nearest limit, inside the range, and it comes back there."""
-    bus = dxl.driver
-    servo = dxl.ids[0]
+def _park_outside_the_limits(dxl: DxlRig) -> None:
+    """The first servo about -105 deg from the joint's zero (limits ±1.2 rad), torque off."""
+    bus, servo = dxl.driver, dxl.ids[0]
     _centre(dxl)
     bus.write(servo, "Torque Enable", 1)
-    bus.write(servo, "Goal Position", 2048 - 1200)   # about -105 deg from the joint's zero
+    bus.write(servo, "Goal Position", 2048 - 1200)
     for _ in range(100):
         if abs(bus.read(servo, "Present Position") - (2048 - 1200)) < 20:
             break
         dxl.advance(0.05)
     bus.write(servo, "Torque Enable", 0)
+
+
+def test_enable_outside_the_limits_aims_at_the_nearest_limit(dxl: DxlRig) -> None:
+    """A joint that starts outside its limits (a tendon unwound past open) is not refused:
+    its goal is the nearest limit, inside the range, and it comes back there."""
+    bus, servo = dxl.driver, dxl.ids[0]
+    _park_outside_the_limits(dxl)
     act = DynamixelActuators(bus, _joints(dxl.ids))   # limits -1.2..1.2 rad about 2048
     act.enable()
     goal = bus.read(servo, "Goal Position")
@@ -282,16 +287,8 @@ def test_hold_of_a_joint_outside_its_limits_holds_at_the_nearest_limit(dxl: DxlR
     tendon past open after a release): the goal is the nearest limit, a pulse inside; the
     goal at the present position was refused (LimitError) and the joint was not held
     (found by tools/soak_hands.py: "hold incomplete ... outside 2048..6144")."""
-    bus = dxl.driver
-    servo = dxl.ids[0]
-    _centre(dxl)
-    bus.write(servo, "Torque Enable", 1)
-    bus.write(servo, "Goal Position", 2048 - 1200)   # about -105 deg from the joint's zero
-    for _ in range(100):
-        if abs(bus.read(servo, "Present Position") - (2048 - 1200)) < 20:
-            break
-        dxl.advance(0.05)
-    bus.write(servo, "Torque Enable", 0)
+    bus, servo = dxl.driver, dxl.ids[0]
+    _park_outside_the_limits(dxl)
     act = DynamixelActuators(bus, _joints(dxl.ids))   # limits -1.2..1.2 rad about 2048
     act.enable()
     act.hold()                                        # the joint is still outside

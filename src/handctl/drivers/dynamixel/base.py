@@ -195,26 +195,22 @@ class BusBase:
 
     def _shuts_down(self, servo_id: int, causes: int) -> bool:
         """Whether alert bits ``causes`` are in the servo's Shutdown mask (unknown: True)."""
-        table = self.tables.get(servo_id)
-        if table is None or "Shutdown" not in table:
-            return True
-        item = table.item("Shutdown")
-        try:
-            with self._supported(servo_id):
-                request = self.requests.read(servo_id, item.address, item.size)
-            reply = self.link.exchange(request)[0]
-        except DynamixelError:
-            return True
-        if len(reply.data) != item.size:
-            return True
-        return bool(causes & table.decode("Shutdown", reply.data))
+        mask = self._read_quietly(servo_id, "Shutdown")
+        return mask is None or bool(causes & mask)
 
     def hardware_error(self, servo_id: int) -> int | None:
         """Hardware Error Status (70) of ``servo_id``, or None if unreadable or Protocol 1.0."""
-        table = self.tables.get(servo_id)
-        if table is None or self.protocol != 2 or "Hardware Error Status" not in table:
+        if self.protocol != 2:
             return None
-        item = table.item("Hardware Error Status")
+        return self._read_quietly(servo_id, "Hardware Error Status")
+
+    def _read_quietly(self, servo_id: int, name: str) -> int | None:
+        """One item read without the status checks (the servo may be in alert), or None
+        when the servo has no such item or gave no valid reply."""
+        table = self.tables.get(servo_id)
+        if table is None or name not in table:
+            return None
+        item = table.item(name)
         try:
             with self._supported(servo_id):
                 request = self.requests.read(servo_id, item.address, item.size)
@@ -223,7 +219,7 @@ class BusBase:
             return None
         if len(reply.data) != item.size:
             return None
-        return table.decode("Hardware Error Status", reply.data)
+        return table.decode(name, reply.data)
 
     def check_limits(self, servo_id: int, name: str, raw: int) -> None:
         """Raise :class:`LimitError` if ``raw`` is outside the item's range or a user limit."""
