@@ -12,7 +12,10 @@ and ``handctl daemon`` (the profile's rate, recording), each its own process
   lateness p50/p99/max and per-stage mean execution times from the cycle records
   of the recording (``bench_daemon.summarise_recording``; ``recorded_cycles`` of
   them: the recorder drops the oldest when it falls behind), and the CPU time of
-  the daemon and of the simulator as a fraction of one core. ``limited_by`` names
+  the daemon and of the simulator as a fraction of one core and per loop cycle
+  (``cpu_us_per_cycle``: the measure that the others' load on a shared machine
+  distorts least), and per thread (``thread_cpu_us_per_cycle``; with ``--threads``
+  the threads carry their Python names). ``limited_by`` names
   the largest share of the period: a stage, or "the machine" when the lateness
   (the wait for a core) dominates;
 * ``status_rtt_ms``: ``status`` round trips (all sections, lifecycle only) from a
@@ -57,11 +60,37 @@ def _counters(c: DaemonClient) -> tuple[float, int, int, int]:
     return time.monotonic(), int(loop["cycles"]), int(loop["misses"]), int(loop["skipped"])
 
 
+def thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds (user + system) of each thread of process ``pid``, by OS thread name
+    (Linux /proc; threads of one name summed). The names are Python's thread names
+    only when the process was started with ``HANDCTL_THREAD_NAMES=1`` and
+    ``tools/profiling`` on its path (``--threads``); else most are the program's."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # the thread ended meanwhile
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def _per_cycle_us(before: dict[str, float], after: dict[str, float], n: int
+                  ) -> dict[str, float]:
+    """CPU µs per loop cycle of each thread (threads that ran in the interval)."""
+    out = {k: round((v - before.get(k, 0.0)) / n * 1e6, 1) for k, v in after.items()}
+    return dict(sorted(((k, v) for k, v in out.items() if v > 0), key=lambda kv: -kv[1]))
+
+
 def loop_phase(c: DaemonClient, pids: dict[str, int | None], seconds: float,
                rate_hz: float) -> dict[str, Any]:
-    """Grasp/release cycles for ``seconds``; the counters' deltas and CPU fractions."""
+    """Grasp/release cycles for ``seconds``; the counters' deltas, CPU fractions, and CPU
+    per loop cycle of each process and each of its threads."""
     t0, n0, m0, s0 = _counters(c)
     cpu0 = {k: _cpu_s(p) for k, p in pids.items() if p}
+    threads0 = {k: thread_cpu_s(p) for k, p in pids.items() if p}
     wall0 = time.monotonic()
     cycles, failures = 0, 0
     while time.monotonic() - wall0 < seconds:
@@ -73,12 +102,17 @@ def loop_phase(c: DaemonClient, pids: dict[str, int | None], seconds: float,
             bring_back(c)
     wall = time.monotonic() - wall0
     t1, n1, m1, s1 = _counters(c)
-    cpu = {k: (_cpu_s(p) - cpu0[k]) / wall for k, p in pids.items() if p}
+    cpu_s = {k: _cpu_s(p) - cpu0[k] for k, p in pids.items() if p}
+    threads1 = {k: thread_cpu_s(p) for k, p in pids.items() if p}
     n = n1 - n0
     return {"span": (t0, t1), "rate_hz": rate_hz, "achieved_rate_hz": n / (t1 - t0),
             "loop_cycles": n, "miss_fraction": (m1 - m0) / n if n else None,
             "skipped_slots": s1 - s0, "grasp_release_cycles": cycles, "failures": failures,
-            "cpu_core_fraction": cpu}
+            "cpu_core_fraction": {k: v / wall for k, v in cpu_s.items()},
+            "cpu_us_per_cycle": {k: round(v / n * 1e6, 1) if n else None
+                                 for k, v in cpu_s.items()},
+            "thread_cpu_us_per_cycle": {k: _per_cycle_us(threads0[k], threads1[k], n)
+                                        for k in threads1} if n else {}}
 
 
 def _dxl_at_rest(door: SimulatorBackdoor, bus: str) -> bool:
@@ -209,7 +243,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=positive_float, default=20.0)
     ap.add_argument("--rtt", type=positive_int, default=200, help="status round trips")
     ap.add_argument("--estops", type=positive_int, default=5)
+    ap.add_argument("--threads", action="store_true",
+                    help="name the children's threads in the OS (tools/profiling) so "
+                         "thread_cpu_us_per_cycle is per Python thread")
     args = ap.parse_args(argv)
+    if args.threads:  # the children inherit the environment (ReadyChild)
+        here = str(Path(__file__).resolve().parent / "profiling")
+        os.environ["PYTHONPATH"] = os.pathsep.join(
+            p for p in (here, os.environ.get("PYTHONPATH")) if p)
+        os.environ["HANDCTL_THREAD_NAMES"] = "1"
     names = [p.strip() for p in args.profiles.split(",") if p.strip()]
     bad = [p for p in names if p not in PROFILES]
     if bad:

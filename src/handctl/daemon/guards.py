@@ -27,10 +27,11 @@ def stale_backstop(loop: ControlLoop, now_s: float, hs: HandState, fresh: np.nda
     n = len(hs.joints)
     if since is None or len(since) != n:
         since = np.full(n, np.nan)
-    feedback = np.array([j.feedback for j in plant.hand.joints])
     recovering = loop.ops.recovering_buses()
-    exempt = np.array([plant.hand.bus_of(j) in recovering for j in hs.joints], dtype=bool)
-    stale = feedback & ~fresh & ~exempt
+    stale = plant.feedback & ~fresh
+    if recovering:
+        exempt = np.array([plant.hand.bus_of(j) in recovering for j in hs.joints], dtype=bool)
+        stale &= ~exempt
     since[~stale] = np.nan
     since[stale & np.isnan(since)] = now_s
     too_long = stale & (now_s - since >= loop.settings.stale_fault_s)
@@ -62,10 +63,8 @@ def healthy(loop: ControlLoop, now_s: float, fresh: np.ndarray) -> tuple[bool, s
             stuck = owner.stuck_s(now_s)
             if bus not in recovering and stuck > s.stuck_fault_s:
                 return False, f"bus {bus} stuck in {owner.current} for {stuck:.1f} s"
-        if loop.lifecycle.state is State.ACTIVE:
-            feedback = np.array([j.feedback for j in plant.hand.joints])
-            if (feedback & ~fresh).any():
-                return False, "active with stale feedback"
+        if loop.lifecycle.state is State.ACTIVE and (plant.feedback & ~fresh).any():
+            return False, "active with stale feedback"
     return True, "ok"
 
 
@@ -76,7 +75,7 @@ def ready_to_start(loop: ControlLoop, since_activation_s: float, hs: HandState,
     written); no fresh feedback within ``settle_s`` is a fault."""
     plant = loop.plant
     assert plant is not None
-    feedback = np.array([j.feedback for j in plant.hand.joints])
+    feedback = plant.feedback
     if not (feedback & ~fresh).any():
         return True
     if since_activation_s > loop.settings.settle_s:

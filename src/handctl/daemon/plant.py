@@ -23,6 +23,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
 
+import numpy as np
+
 from handctl.actuator import Actuators, Fault, FaultKind, Sample, Setpoint
 from handctl.daemon.owners import BusOwner, Job, run_all
 from handctl.errors import TransportError
@@ -62,6 +64,8 @@ class Plant:
         self.health: dict[str, BusHealth] = {bus: BusHealth() for bus in self.owners}
         self._joints_of = {bus: [j.name for j in group.joints]
                            for bus, group in hand.groups.items()}
+        #: per joint of ``hand.joints``: it has feedback (the guards ask every cycle)
+        self.feedback = np.array([j.feedback for j in hand.joints], dtype=bool)
         #: each bus's last sample (what it contributes while it does not answer)
         self._last: dict[str, Sample] = {}
         # commands waiting for a busy bus (see command())

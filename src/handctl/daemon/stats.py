@@ -160,6 +160,10 @@ class LoopStats:
         self.worst_lateness_s = 0.0
         #: (missed, skipped) of the last ``window`` cycles
         self.recent: deque[tuple[bool, int]] = deque(maxlen=window)
+        # running sums over ``recent`` (the health check asks every cycle: O(1), not a
+        # pass over the window)
+        self._recent_missed = 0
+        self._recent_skipped = 0
 
     def record_cycle(self, scheduled_s: float, start_s: float, end_s: float,
                      stage_times: dict[str, tuple[float, float]], missed: bool,
@@ -178,7 +182,14 @@ class LoopStats:
             if missed:
                 self.misses += 1
             self.skipped += skipped
-            self.recent.append((missed, skipped))
+            recent = self.recent
+            if len(recent) == recent.maxlen:
+                old_missed, old_skipped = recent[0]
+                self._recent_missed -= old_missed
+                self._recent_skipped -= old_skipped
+            recent.append((missed, skipped))
+            self._recent_missed += missed
+            self._recent_skipped += skipped
 
     def pause(self) -> None:
         """The schedule stops (a lifecycle transition); the gap is not a period."""
@@ -191,14 +202,14 @@ class LoopStats:
     def recent_miss_fraction(self) -> float:
         """Fraction of the last ``window`` cycles that missed (0 before any cycle)."""
         with self.lock:
-            return sum(m for m, _ in self.recent) / len(self.recent) if self.recent else 0.0
+            return self._recent_missed / len(self.recent) if self.recent else 0.0
 
     def recent_run_fraction(self) -> float:
         """Of the slots the last ``window`` cycles span, the fraction that ran (1: none
         skipped; 0.5: the loop ran at half its rate)."""
         with self.lock:
             ran = len(self.recent)
-            skipped = sum(k for _, k in self.recent)
+            skipped = self._recent_skipped
         return ran / (ran + skipped) if ran else 1.0
 
     def as_dict(self) -> dict[str, Any]:

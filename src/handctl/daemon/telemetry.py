@@ -127,6 +127,9 @@ class Telemetry:
         self._metadata = dict(metadata or {})
         self._attachments = dict(attachments or {})
         self._ports = {self._port_key(k): v for k, v in (ports or {}).items()}
+        #: port name -> bus topic name, memoised (a port's name never changes, and
+        #: parsing an endpoint per raw record cost more than encoding the record)
+        self._topic_of_port: dict[str, str] = {}
         self._queue: deque[tuple[str, Any, float]] = deque(maxlen=settings.queue_size)
         self.queued = 0
         self._taken = 0
@@ -273,8 +276,11 @@ class Telemetry:
             elif topic == "lifecycle":
                 self._log("/daemon/lifecycle", payload, t_s)
         for rec in self.tap.drain():
-            bus = self._ports.get(self._port_key(rec.port)) or re.sub(r"[^A-Za-z0-9_.-]", "_",
-                                                                       rec.port)
+            bus = self._topic_of_port.get(rec.port)
+            if bus is None:
+                bus = self._topic_of_port[rec.port] = (
+                    self._ports.get(self._port_key(rec.port))
+                    or re.sub(r"[^A-Za-z0-9_.-]", "_", rec.port))
             msg: dict[str, Any] = {"t_s": rec.t_s, "dir": rec.direction, "hex": rec.data.hex()}
             if rec.frame_id is not None:
                 msg["frame_id"] = rec.frame_id
