@@ -99,6 +99,8 @@ class PtySerialEndpoint:
         self._seq = itertools.count()
         self._rx_wire_end = 0.0
         self._line_free = 0.0
+        #: a transmission is being paced (by the writer or in :meth:`transmit_here`)
+        self._busy = False
         self._closed = False
         self._on_receive: ReceiveCallback | None = None
         self._reader: threading.Thread | None = None
@@ -211,17 +213,55 @@ class PtySerialEndpoint:
             self._queued += sum(len(d) for _, d in kept)
             self._lock.notify_all()
 
+    def transmit_here(self, parts: Sequence[tuple[float, bytes]]) -> bool:
+        """Send a transmission like :meth:`send_chain`, but paced in the calling thread,
+        returning once its last byte is written; False (nothing done) if the line is
+        not idle (a transmission queued or under way, or echo on): then use
+        :meth:`send_chain`.
+
+        For a device answering from the reader thread (the ``on_receive`` callback):
+        the reply then leaves when the modelled wire allows, without a hand-over to
+        the writer thread (a futex wake-up and a GIL hand-over per reply, 50-100 µs
+        on a loaded 2-core machine and often more). The reader does not read while
+        it sends; on a half-duplex line the host does not send then either (where
+        it might, as with modelled collisions, the device keeps using
+        :meth:`send_chain`).
+        """
+        with self._lock:
+            if self._busy or self._queue or self.echo or self._closed:
+                return False
+            self._busy = True
+        try:
+            if self.connected:
+                kept = []
+                for at, data in parts:
+                    data = self.faults.apply(data) if data else data
+                    if data:
+                        kept.append((at, data))
+                if kept:
+                    self._transmit(tuple(kept))
+        finally:
+            with self._lock:
+                self._busy = False
+                self._lock.notify_all()
+        return True
+
     def _write_loop(self) -> None:
         _tighten_timer_slack()
         while True:
             with self._lock:
-                while not self._queue and not self._closed:
+                while (not self._queue or self._busy) and not self._closed:
                     self._lock.wait()
                 if self._closed:
                     return
                 _, _, parts = heapq.heappop(self._queue)
                 self._queued -= sum(len(d) for _, d in parts)
-            self._transmit(parts)
+                self._busy = True
+            try:
+                self._transmit(parts)
+            finally:
+                with self._lock:
+                    self._busy = False
 
     def _transmit(self, parts: tuple[tuple[float, bytes], ...]) -> None:
         if not self.wire_timing:
@@ -312,6 +352,7 @@ class PtySerialEndpoint:
 
     # -- receiving ----------------------------------------------------------
     def _read_loop(self) -> None:
+        _tighten_timer_slack()  # replies may be paced from here (transmit_here)
         poller = select.poll()
         poller.register(self._master, select.POLLIN)
         poller.register(self._wake_r, select.POLLIN)

@@ -144,3 +144,41 @@ def test_a_late_part_does_not_push_back_the_following_parts() -> None:
     assert b"".join(c for _, c in got) == b"x" * 50 + b"y" * 50 + b"z" * 50
     # Written at once -- pacing from "now" part by part would take >= 156 ms.
     assert got[-1][0] - t_sent < 0.1
+
+
+def test_a_reply_paced_in_the_reader_thread_keeps_its_wire_time() -> None:
+    # transmit_here: the device answers from its reader thread (no writer hand-over);
+    # the reply is still never early, and the call reports that it sent it.
+    baud = 19200
+    n = 96
+    sent: list[bool] = []
+
+    with PtySerialEndpoint(baud=baud) as ep:
+        def on_receive(chunk: bytes, t_done: float) -> None:
+            sent.append(ep.transmit_here([(ep.reply_start(t_done, 0.002), chunk)]))
+
+        ep.start(on_receive)
+        with serial.Serial(ep.path, baud, timeout=3) as port:
+            start = time.monotonic()
+            port.write(b"\x55" * n)
+            got = port.read(n)
+            elapsed = time.monotonic() - start
+    assert got == b"\x55" * n
+    assert sent and all(sent)
+    assert elapsed >= 2 * n * 10 / baud + 0.002
+
+
+def test_transmit_here_declines_with_echo_so_the_echo_comes_first() -> None:
+    declined: list[bool] = []
+    with PtySerialEndpoint(baud=1_000_000, echo=True) as ep:
+        def on_receive(chunk: bytes, t: float) -> None:
+            parts = [(ep.reply_start(t, 0.0005), b"R" + chunk)]
+            if not ep.transmit_here(parts):
+                declined.append(True)
+                ep.send_chain(parts)
+
+        ep.start(on_receive)
+        with serial.Serial(ep.path, 1_000_000, timeout=2) as port:
+            port.write(b"abc")
+            assert port.read(7) == b"abcRabc"
+    assert declined

@@ -64,6 +64,9 @@ log = logging.getLogger(__name__)
 INTER_BYTE_TIMEOUT_S = 1.5e-3
 #: Period of the background catch-up while a world is attached (real time), s.
 WORLD_SYNC_S = 0.01
+#: Replies are paced by the reader thread that received the request whenever the line
+#: is idle (False: always by the pty's writer thread; kept for comparison benchmarks).
+INLINE_REPLIES = True
 
 FAULT_KEYS: dict[str, type] = {
     **BYTE_FAULT_KEYS,
@@ -334,7 +337,12 @@ class SimulatedDynamixelBus:
             if timed and self.model_collisions:
                 self._tx_windows.append((start, t))
         self._reply_end = t
-        endpoint.send_chain(parts)
+        # From the reader thread, with the line idle: pace the replies right here (no
+        # hand-over to the writer thread; see PtySerialEndpoint.transmit_here). Modelled
+        # collisions need the reader free to hear the host while a reply is out.
+        if not (INLINE_REPLIES and not self.model_collisions
+                and endpoint.transmit_here(parts)):
+            endpoint.send_chain(parts)
         for reply in replies:
             for action in reply.after:
                 action()
