@@ -17,7 +17,7 @@ import io
 import re
 import tomllib
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 from importlib import resources
 from typing import Any, Final
 
@@ -27,8 +27,12 @@ ACCESS_VALUES: Final = ("R", "RW", "W")
 AREA_VALUES: Final = ("EEPROM", "RAM")
 
 
+@lru_cache(maxsize=4096)
 def _key(name: str) -> str:
-    """Lookup key: lower case, runs of non-alphanumerics as one underscore."""
+    """Lookup key: lower case, runs of non-alphanumerics as one underscore.
+
+    Memoised: a control loop converts and checks the same few item names for every
+    servo in every cycle, and the regular expression cost more than the lookup."""
     return re.sub(r"[^0-9a-z]+", "_", name.lower()).strip("_")
 
 
