@@ -1,6 +1,7 @@
 """Benchmark the Dynamixel stack on this machine; prints one JSON object.
 
-    .venv/bin/python tools/bench_dynamixel.py [--cycles 2000] [--only a,b,c,sdk,hand,wait,scan]
+    .venv/bin/python tools/bench_dynamixel.py [--cycles 2000]
+                                              [--only a,b,c,sdk,hand,wait,scan,replies]
 
 Every figure comes from a simulator run as a child process
 (``python -m firmware_sim dynamixel``), reached through its pty like hardware.
@@ -34,6 +35,14 @@ absolute numbers.
     does), on the N = 3 / 1 Mbps cycle of (sdk).
 (scan) ``scan_16_at_4M_s``: a broadcast-PING scan of all IDs (0-252) finding
     the 16 servos of (hand).
+(replies) ``sim_replies``: the simulator's two ways of sending a reply, two
+    simulator processes side by side, blocks alternating (the same load for
+    both): ``inline`` (paced by the reader thread that decoded the request, the
+    default) and ``writer`` (handed to the pty's writer thread:
+    ``INLINE_REPLIES=False``, set in the child through tools/profiling). The N = 3
+    / 1 Mbps cycle of (sdk) and the 16-servo cycle of (hand), handctl as the
+    client; per variant the rate, host CPU, reply lateness and the simulator's
+    CPU per cycle (/proc).
 """
 
 from __future__ import annotations
@@ -330,6 +339,65 @@ def _wait_loops(bus: DynamixelBus, ids: list[int]) -> list[Loop]:
     return [WaitModeLoop(bus, ids, mode) for mode in modes]
 
 
+def _cpu_s(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@contextmanager
+def _variant_simulator(ids: str, baud: int, settings: str) -> Iterator[tuple[str, int]]:
+    """A simulator child with module constants set (``HANDCTL_BENCH_SET``); yields its
+    endpoint and pid."""
+    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "profiling")
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "HANDCTL_BENCH_SET")}
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (here, saved["PYTHONPATH"]) if p)
+    os.environ["HANDCTL_BENCH_SET"] = settings
+    try:
+        sim = SimulatorProcess(["dynamixel", "--model", MODEL, "--ids", ids, "--baud",
+                                str(baud)])
+        sim.start()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    try:
+        assert sim._proc is not None
+        yield sim.endpoints["dynamixel"], sim._proc.pid
+    finally:
+        sim.stop()
+
+
+def bench_replies(n: int, baud: int, items: list[str], fast: bool, cycles: int
+                  ) -> dict[str, Any]:
+    """(replies) inline vs writer-thread replies, alternating blocks (module docstring)."""
+    first = 0 if n > 3 else 1
+    ids = list(range(first, first + n))
+    spec = f"{first}-{first + n - 1}"
+    flag = "firmware_sim.devices.dynamixel.bus.INLINE_REPLIES"
+    with _variant_simulator(spec, baud, f"{flag}=True") as (ep_a, pid_a), \
+            _variant_simulator(spec, baud, f"{flag}=False") as (ep_b, pid_b), \
+            DynamixelBus(ep_a, baud, host_latency_s=0.05) as bus_a, \
+            DynamixelBus(ep_b, baud, host_latency_s=0.05) as bus_b:
+        loops: list[Loop] = []
+        for name, bus in (("inline", bus_a), ("writer", bus_b)):
+            _zero_return_delay(bus, ids)
+            loop = HandctlLoop(bus, ids, items, fast)
+            loop.name = name
+            loops.append(loop)
+        cpu0 = {"inline": _cpu_s(pid_a), "writer": _cpu_s(pid_b)}
+        result = _blocks(loops, cycles)
+        cpu1 = {"inline": _cpu_s(pid_a), "writer": _cpu_s(pid_b)}
+    per_block = max(1, cycles // 4)
+    for name, r in result.items():
+        r["sim_cpu_us_per_cycle"] = round((cpu1[name] - cpu0[name]) / (4 * per_block) * 1e6, 1)
+    return {"servos": n, "baud": baud, **result,
+            "ratio_rate_inline_over_writer": round(result["inline"]["rate_hz"]
+                                                   / result["writer"]["rate_hz"], 3)}
+
+
 def bench_scan(cycles: int) -> float:
     """(scan) seconds of a broadcast scan of IDs 0..252 finding 16 servos at 4 Mbps."""
     with _simulator("0-15", 4_000_000) as endpoint, \
@@ -344,7 +412,7 @@ def bench_scan(cycles: int) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--cycles", type=int, default=2000)
-    ap.add_argument("--only", default="a,b,c,sdk,hand,wait,scan",
+    ap.add_argument("--only", default="a,b,c,sdk,hand,wait,scan,replies",
                     help="comma-separated sections to run (default all)")
     args = ap.parse_args()
     if args.cycles <= 0:
@@ -368,6 +436,11 @@ def main() -> int:
         result["hand_16_at_4M"] = _versus(
             16, 4_000_000, ["Present Current", "Present Velocity", "Present Position"], True,
             args.cycles)
+    if "replies" in only:
+        result["sim_replies"] = {
+            "3_at_1M": bench_replies(3, BAUD, ["Present Position"], False, args.cycles),
+            "16_at_4M": bench_replies(16, 4_000_000, ["Present Current", "Present Velocity",
+                                                      "Present Position"], True, args.cycles)}
     if "scan" in only:
         result["scan_16_at_4M_s"] = round(bench_scan(args.cycles), 3)
     result["command"] = " ".join([os.path.basename(sys.executable), *sys.argv])

@@ -11,7 +11,8 @@ process writes ``<dir>/<role>-<pid>-<thread>.prof`` (pstats files) and
 ``HANDCTL_PROFILE_TIMER`` (``cpu`` or ``wall``) the clock. Python imports this
 module at start-up when it is on the path; without the variables it does nothing.
 With ``HANDCTL_THREAD_NAMES=1`` it only names the threads in the OS (no profiler,
-no overhead): ``tools/bench_hands.py --threads``.
+no overhead): ``tools/bench_hands.py --threads``; ``HANDCTL_BENCH_SET`` sets module
+constants first (``tools/bench_dynamixel.py --only replies``).
 """
 
 from __future__ import annotations
@@ -20,6 +21,23 @@ import os
 
 _DIR = os.environ.get("HANDCTL_PROFILE_DIR")
 _NAMES = os.environ.get("HANDCTL_THREAD_NAMES") == "1"
+_SET = os.environ.get("HANDCTL_BENCH_SET")
+
+
+def _apply_settings(spec: str) -> None:
+    """``module.ATTR=literal,...``: set module constants before the program runs (a
+    benchmark's variant of a child process, e.g.
+    ``firmware_sim.devices.dynamixel.bus.INLINE_REPLIES=False``)."""
+    import ast
+    import importlib
+
+    for item in filter(None, (part.strip() for part in spec.split(","))):
+        target, _, literal = item.partition("=")
+        module, _, attr = target.rpartition(".")
+        mod = importlib.import_module(module)
+        if not hasattr(mod, attr):
+            raise AttributeError(f"HANDCTL_BENCH_SET: {module} has no {attr}")
+        setattr(mod, attr, ast.literal_eval(literal))
 
 
 def _name_threads() -> None:
@@ -110,6 +128,8 @@ def _install(directory: str) -> None:
     atexit.register(dump)
 
 
+if _SET:
+    _apply_settings(_SET)
 if _NAMES:
     _name_threads()
 if _DIR:
