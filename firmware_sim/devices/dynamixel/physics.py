@@ -213,4 +213,9 @@ class ServoPhysics:
 
 def _close(a: tuple[float, ...], b: tuple[float, ...], tol: float = 1e-9) -> bool:
     """Element-wise equality within ``tol`` relative to the magnitude (floor 1)."""
-    return all(abs(x - y) <= tol * max(1.0, abs(x)) for x, y in zip(a, b, strict=True))
+    # A plain loop, not all() over a generator: this runs every tick of every servo.
+    for x, y in zip(a, b, strict=True):
+        ax = abs(x)
+        if not abs(x - y) <= tol * (ax if ax > 1.0 else 1.0):
+            return False
+    return True

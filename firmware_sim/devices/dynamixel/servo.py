@@ -261,6 +261,9 @@ class SimulatedServo(ServoTruth, ServoPhysics):
 
     def commit(self, plan: list[tuple[Item, int]]) -> None:
         """Store and apply a checked write."""
+        if len(plan) == 1:
+            self._commit_one(*plan[0])
+            return
         if self._torque and all(item.name in self.STEADY_ITEMS
                                 and self.memory.get(item.name) == value for item, value in plan):
             return  # a control loop holding its goals: nothing moves, the servo may stay at rest
@@ -272,6 +275,21 @@ class SimulatedServo(ServoTruth, ServoPhysics):
         for item, value in plan:
             self._apply(item, value)
         # _apply may switch torque itself (Drive Mode bit 3: torque on by goal update).
+        if cached or self._torque != (self.memory.get(self.TORQUE_ENABLE) != 0):
+            self._refresh_cache()
+        self.unsettle()
+
+    def _commit_one(self, item: Item, value: int) -> None:
+        """:meth:`commit` of a one-item plan (a SYNC_WRITE's goal: the common case),
+        the same steps without building generators for one element."""
+        name = item.name
+        if self._torque and name in self.STEADY_ITEMS and self.memory.get(name) == value:
+            return  # a control loop holding its goal: nothing moves
+        self.memory.put(item, value)
+        cached = name in self.CACHED_ITEMS
+        if cached:
+            self._refresh_cache()
+        self._apply(item, value)
         if cached or self._torque != (self.memory.get(self.TORQUE_ENABLE) != 0):
             self._refresh_cache()
         self.unsettle()
