@@ -36,7 +36,9 @@ def _apply_settings(spec: str) -> None:
         module, _, attr = target.rpartition(".")
         mod = importlib.import_module(module)
         if not hasattr(mod, attr):
-            raise AttributeError(f"HANDCTL_BENCH_SET: {module} has no {attr}")
+            # SystemExit, not an error: site.py would print an error and carry on, and a
+            # benchmark would then compare a variant that is not one
+            raise SystemExit(f"HANDCTL_BENCH_SET: {module} has no {attr}")
         setattr(mod, attr, ast.literal_eval(literal))
 
 
