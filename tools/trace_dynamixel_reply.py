@@ -110,7 +110,7 @@ def trace(n: int, cycles: int) -> dict[str, Any]:
                     sent.append(time.monotonic())
                     plain_write(data)
 
-                port.write = stamped  # type: ignore[method-assign]
+                port.write = stamped  # type: ignore[method-assign, unused-ignore]
                 got: list[float] = []
                 cpu0, wall0 = time.process_time(), time.perf_counter()
                 for _ in range(cycles):
