@@ -364,8 +364,8 @@ def _variant_simulator(ids: str, baud: int, settings: str) -> Iterator[tuple[str
             else:
                 os.environ[k] = v
     try:
-        assert sim._proc is not None
-        yield sim.endpoints["dynamixel"], sim._proc.pid
+        assert sim.pid is not None
+        yield sim.endpoints["dynamixel"], sim.pid
     finally:
         sim.stop()
 
