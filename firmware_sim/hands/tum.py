@@ -23,13 +23,9 @@ CAN cable pulled at the adapter (nothing received, nothing acknowledged);
 
 from __future__ import annotations
 
-import itertools
-import os
 import re
 from collections.abc import Mapping
 from typing import Any, ClassVar
-
-import can
 
 from firmware_sim.backdoor import Backdoor, BackdoorError
 from firmware_sim.clock import SteppedClock
@@ -45,7 +41,6 @@ from firmware_sim.world.tum import CYLINDERS, TumWorld
 
 _JOINT = re.compile(r"^f([1-9])_(" + "|".join(CYLINDERS) + r")$")
 _LOADCELL = "loadcell_"
-_channels = itertools.count(1)
 
 
 class CanHandBus(HandBus):
@@ -174,9 +169,11 @@ def build(profile: HandProfile, options: HandOptions, obj: ObjectSpec | None) ->
     parsed, station_faults = _split_faults(profile, can_spec.name, lc_bus, options.faults)
     world = TumWorld(drive_nodes=drives, object_spec=obj or "default")
     bitrate = can_spec.settings["bitrate_bps"]
-    channel = f"handctl-hand-tum-{os.getpid()}-{next(_channels)}"
-    adapter = SlcanPtyAdapter(channel, bitrate_bps=bitrate, wire_timing=options.wire_timing)
-    node_bus = can.Bus(interface="virtual", channel=channel)
+    # The nodes reach the adapter over its in-process link (no virtual channel): the same
+    # wire model without a thread wake-up and a frame copy per frame (slcan_link).
+    adapter = SlcanPtyAdapter(None, bitrate_bps=bitrate, wire_timing=options.wire_timing)
+    node_bus = adapter.device_bus
+    assert node_bus is not None
     inner = SteppedClock()
     try:
         station = HydraulicStation(node_bus, drives=len(drives),
@@ -186,7 +183,8 @@ def build(profile: HandProfile, options: HandOptions, obj: ObjectSpec | None) ->
         adapter.close()
         node_bus.shutdown()
         raise
-    coupling = PistonCoupling(world, station.plants, inner, options.clock)
+    coupling = PistonCoupling(world, station.plants, inner, options.clock,
+                              after_tick=node_bus.deliver_held)
     cb = CanHandBus(can_spec.name, station, adapter, coupling, bitrate)
     buses: dict[str, HandBus] = {can_spec.name: cb}
     try:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from firmware_sim.clock import Clock, SteppedClock
@@ -36,11 +36,15 @@ class PistonCoupling:
     ``plants`` are the drive plants by node id; ``held`` nodes are not on a
     finger (their hose is on the bending bar): the world sees their piston
     standing at ``held[node]`` and their plant feels no finger force.
+    ``after_tick`` runs after every tick (the TUM hand: the slcan link hands
+    the frames of that tick to the pty in one chain).
     """
 
     def __init__(self, world: Any, plants: Mapping[int, DrivePlant], inner: SteppedClock,
-                 outer: Clock, held: Mapping[int, float] | None = None) -> None:
+                 outer: Clock, held: Mapping[int, float] | None = None,
+                 after_tick: Callable[[], object] | None = None) -> None:
         self.world = world
+        self.after_tick = after_tick
         self.plants = dict(plants)
         self.inner = inner
         self.held = dict(held or {})
@@ -75,6 +79,8 @@ class PistonCoupling:
         with self._lock:
             self.inner.advance(TICK_S)
             self.ticks += 1
+            if self.after_tick is not None:
+                self.after_tick()
 
     def _follow(self, now: float) -> None:
         """The outer stepped clock moved: run the whole ticks it covers."""

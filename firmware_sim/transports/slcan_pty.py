@@ -57,6 +57,7 @@ import time
 import can
 
 from firmware_sim.transports.pty_serial import PtySerialEndpoint
+from firmware_sim.transports.slcan_link import SlcanDeviceBus
 from protocols.hydraulic.can_timing import exact_frame_bits
 
 log = logging.getLogger(__name__)
@@ -140,15 +141,19 @@ def btr_bitrate(btr: str) -> int | None:
 class SlcanPtyAdapter:
     """LAWICEL adapter on a pty, bridged to python-can virtual channel ``channel``.
 
+    ``channel=None``: no virtual channel; the devices use :attr:`device_bus`
+    instead, an in-process link with the same wire model and no per-frame
+    threads or copies (:mod:`firmware_sim.transports.slcan_link`).
+
     ``bitrate_bps`` is the bus's bit rate (what the drive nodes run at).
     ``wire_timing=False`` delivers frames without bit-time delays (fast tests).
     ``max_host_backlog_bytes`` is the adapter's receive FIFO towards the host
     (default 4096 bytes, about 180 standard 8-byte frames as ASCII).
     """
 
-    def __init__(self, channel: str, *, bitrate_bps: int = 1_000_000, wire_timing: bool = True,
-                 max_backlog_s: float = 0.05, max_host_backlog_bytes: int = 4096,
-                 serial_number: str = "HC01") -> None:
+    def __init__(self, channel: str | None, *, bitrate_bps: int = 1_000_000,
+                 wire_timing: bool = True, max_backlog_s: float = 0.05,
+                 max_host_backlog_bytes: int = 4096, serial_number: str = "HC01") -> None:
         if bitrate_bps not in SLCAN_BITRATES.values():
             raise ValueError(f"bus bit rate {bitrate_bps} is not an slcan rate; allowed: "
                              f"{sorted(SLCAN_BITRATES.values())}")
@@ -184,17 +189,25 @@ class SlcanPtyAdapter:
         self._tx_queue: list[tuple[float, int, can.Message]] = []
         self._seq = itertools.count()
         self._closed = False
-        self._bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
         self.endpoint = PtySerialEndpoint(baud=115200, wire_timing=False,
                                           check_client_baud=False)
         self.path = self.endpoint.path
-        self._bus_reader = threading.Thread(target=self._bus_loop, name=f"slcan-rx {self.path}",
-                                            daemon=True)
-        self._bus_writer = threading.Thread(target=self._tx_loop, name=f"slcan-tx {self.path}",
-                                            daemon=True)
+        self._bus: can.BusABC | None = None
+        #: the devices' bus when ``channel`` is None (the in-process link), else None
+        self.device_bus: SlcanDeviceBus | None = None
+        self._threads: list[threading.Thread] = []
+        if channel is None:
+            self.device_bus = SlcanDeviceBus(self)
+        else:
+            self._bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+            self._threads = [
+                threading.Thread(target=self._bus_loop, name=f"slcan-rx {self.path}",
+                                 daemon=True),
+                threading.Thread(target=self._tx_loop, name=f"slcan-tx {self.path}",
+                                 daemon=True)]
         self.endpoint.start(self._on_host_bytes)
-        self._bus_reader.start()
-        self._bus_writer.start()
+        for thread in self._threads:
+            thread.start()
 
     # -- wire model -------------------------------------------------------------------------
     @property
@@ -224,6 +237,7 @@ class SlcanPtyAdapter:
 
     # -- bus -> host ------------------------------------------------------------------------
     def _bus_loop(self) -> None:
+        assert self._bus is not None
         while not self._closed:
             try:
                 msg = self._bus.recv(timeout=0.2)
@@ -233,25 +247,38 @@ class SlcanPtyAdapter:
                 raise
             if msg is None or msg.is_error_frame:
                 continue
-            if not self.bitrate_matches or not self.bus_connected:
-                self.flags |= FLAG_BUS_ERROR | FLAG_ERR_PASSIVE
-                continue
-            done = self._occupy_bus(msg, time.monotonic())
-            if done is None or not self.is_open:
-                continue  # a closed adapter does not report traffic
-            stamp = None
-            if self.timestamps:
-                stamp = int((done - self._t0) * 1000)
-            line = (format_frame(msg, stamp) + "\r").encode("ascii")
-            if self.endpoint.queued_bytes + len(line) > self.max_host_backlog_bytes:
-                # The FIFO towards the host is full: the whole frame is lost, never a part.
-                with self._lock:
-                    self.flags |= FLAG_OVERRUN
-                    self.frames_lost += 1
-                    self.frames_lost_host_backlog += 1
-                continue
-            self.endpoint.send(line, at=done)
-            self.frames_to_host += 1
+            part = self.frame_for_host(msg, time.monotonic())
+            if part is not None:
+                self.endpoint.send(part[1], at=part[0])
+
+    def frame_for_host(self, msg: can.Message, now: float,
+                       held_bytes: int = 0) -> tuple[float, bytes] | None:
+        """A frame a device put on the bus at ``now``: (when it reaches the host, its line).
+
+        Runs the wire model and the counters; None when the host never sees it (a
+        wrong bit rate, the cable pulled, the adapter closed, a frame lost). The
+        caller hands the line to the pty (:attr:`endpoint`); ``held_bytes`` are lines
+        it still holds for the pty, counted in the host FIFO's fill.
+        """
+        if not self.bitrate_matches or not self.bus_connected:
+            self.flags |= FLAG_BUS_ERROR | FLAG_ERR_PASSIVE
+            return None
+        done = self._occupy_bus(msg, now)
+        if done is None or not self.is_open:
+            return None  # a closed adapter does not report traffic
+        stamp = None
+        if self.timestamps:
+            stamp = int((done - self._t0) * 1000)
+        line = (format_frame(msg, stamp) + "\r").encode("ascii")
+        if self.endpoint.queued_bytes + held_bytes + len(line) > self.max_host_backlog_bytes:
+            # The FIFO towards the host is full: the whole frame is lost, never a part.
+            with self._lock:
+                self.flags |= FLAG_OVERRUN
+                self.frames_lost += 1
+                self.frames_lost_host_backlog += 1
+            return None
+        self.frames_to_host += 1
+        return done, line
 
     # -- host -> bus ------------------------------------------------------------------------
     def _tx_loop(self) -> None:
@@ -267,6 +294,7 @@ class SlcanPtyAdapter:
                     self._lock.wait(delay)
                     continue
                 heapq.heappop(self._tx_queue)
+            assert self._bus is not None
             try:
                 self._bus.send(msg)
             except can.CanError as exc:
@@ -283,6 +311,9 @@ class SlcanPtyAdapter:
         if done is None:
             self.flags |= FLAG_TX_FULL
             return False
+        if self.device_bus is not None:  # the link: the devices see it once it has passed
+            self.device_bus.deliver(msg, done)
+            return True
         with self._lock:
             heapq.heappush(self._tx_queue, (done, next(self._seq), msg))
             self._lock.notify_all()
@@ -371,12 +402,15 @@ class SlcanPtyAdapter:
                 return
             self._closed = True
             self._lock.notify_all()
-        for thread in (self._bus_reader, self._bus_writer):
+        for thread in self._threads:
             if thread is not threading.current_thread():
                 thread.join(timeout=2.0)
         self.endpoint.close()
         with contextlib.suppress(can.CanError, OSError):
-            self._bus.shutdown()
+            if self._bus is not None:
+                self._bus.shutdown()
+            if self.device_bus is not None:
+                self.device_bus.shutdown()
 
     def __enter__(self) -> SlcanPtyAdapter:
         return self

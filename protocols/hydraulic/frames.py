@@ -37,6 +37,7 @@ import cantools
 from cantools.database.can import Database, Message
 
 from protocols.hydraulic.can_timing import worst_case_frame_bits
+from protocols.hydraulic.packing import SignalPacker
 
 #: The DBC file describing every drive-node frame (node 0 identifiers): the one layout.
 DRIVE_DBC_PATH: Path = Path(__file__).with_name("drive_node.dbc")
@@ -148,6 +149,8 @@ _REFERENCE: Message = _DB.get_message_by_name("ReferencePosition")
 _CONFIG: Message = _DB.get_message_by_name("DriveConfig")
 _CONFIG_ACK: Message = _DB.get_message_by_name("DriveConfigAck")
 _BY_BASE: dict[int, Message] = {m.frame_id: m for m in _DB.messages}
+#: Integer packers of the same layout (packing.py): the fast path; cantools decides the rest.
+_PACKERS: dict[str, SignalPacker] = {m.name: SignalPacker(m) for m in _DB.messages}
 #: Largest command watchdog DriveConfig can carry, ms.
 WATCHDOG_MAX_MS: int = int(_CONFIG.get_signal_by_name("watchdog_ms").maximum or 0)
 #: Largest rack velocity the DriveCommand setpoint signal can carry, m/s.
@@ -215,6 +218,11 @@ def _encode(message: Message, base: int, node: int, signals: dict[str, Any]) -> 
             raise FrameError(arbitration_id, f"signal {name!r} must be a number, got {value!r}")
         if isinstance(value, float) and not math.isfinite(value):
             raise FrameError(arbitration_id, f"signal {name!r} is not finite: {value}")
+    packer = _PACKERS[message.name]
+    if signals.keys() == packer.signal_names:
+        fast = packer.encode(signals)
+        if fast is not None:
+            return arbitration_id, fast
     try:
         data = message.encode(signals, scaling=True, strict=True)
     except (cantools.database.EncodeError, ValueError, KeyError, OverflowError,
@@ -292,11 +300,8 @@ def decode_frame(arbitration_id: int, data: bytes | bytearray) -> DriveFrame:
     if len(data) != message.length:
         raise FrameError(arbitration_id, f"{message.name} needs {message.length} data bytes, "
                          f"got {len(data)}")
-    try:
-        sig: dict[str, Any] = dict(message.decode(  # type: ignore[arg-type]
-            bytes(data), decode_choices=False, scaling=True))
-    except cantools.database.DecodeError as exc:
-        raise FrameError(arbitration_id, f"cannot decode {message.name}: {exc}") from exc
+    # The length is checked above: every bit pattern then decodes (the packer, as cantools).
+    sig: dict[str, Any] = _PACKERS[message.name].decode(bytes(data))
     if message is _STATUS:
         direction = int(sig["motor_direction"])
         if direction not in (-1, 0, 1):
