@@ -51,6 +51,7 @@ import contextlib
 import heapq
 import itertools
 import logging
+import re
 import threading
 import time
 
@@ -91,10 +92,10 @@ def format_frame(msg: can.Message, timestamp_ms: int | None = None) -> str:
 def _is_hex(text: str) -> bool:
     """Only the digits 0-9 A-F a-f (``int(x, 16)`` also takes signs, spaces, underscores and
     non-ASCII digits, and ``bytes.fromhex`` skips spaces: a malformed line must not pass)."""
-    return all(c in _HEX_DIGITS for c in text)
+    return _HEX.fullmatch(text) is not None
 
 
-_HEX_DIGITS = frozenset("0123456789ABCDEFabcdef")
+_HEX = re.compile("[0-9A-Fa-f]*")  # exactly these 22 characters (no flags: no Unicode digits)
 
 
 def parse_frame(command: str) -> can.Message | None:

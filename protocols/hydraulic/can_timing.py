@@ -18,8 +18,6 @@ delimiter, ACK slot + delimiter, 7-bit EOF, 3-bit intermission).
 
 from __future__ import annotations
 
-import re
-
 #: Fixed-form tail after the stuffed part: CRC delimiter, ACK slot, ACK
 #: delimiter, end of frame (7), intermission (3).
 _TAIL_BITS = 1 + 1 + 1 + 7 + 3
@@ -47,7 +45,39 @@ def _crc15_table() -> tuple[int, ...]:
 
 #: CRC-15/CAN of one byte fed MSB first into a zero register (a byte-wise CRC)
 _CRC15_TABLE = _crc15_table()
-_RUNS = re.compile("0+|1+")
+
+
+def _stuff_bit(state: int, bit: int) -> tuple[int, int]:
+    """One bit through the stuffing rule: (stuff bits added, new state).
+
+    State = 2·(run length 1..5 of equal bits so far, a stuff bit counting as the first
+    of its run) + last bit value; 0 = nothing sent yet. After five equal bits a stuff
+    bit of the other value follows and starts a run of one.
+    """
+    last, run = state & 1, state >> 1
+    run = run + 1 if run and bit == last else 1
+    if run == 5:
+        return 1, 2 * 1 + (1 - bit)
+    return 0, 2 * run + bit
+
+
+def _stuff_table() -> tuple[tuple[tuple[int, int], ...], ...]:
+    """[state][byte] -> (stuff bits within the byte, state after it), byte MSB first."""
+    table = []
+    for state in range(12):  # run 0..5 x last bit
+        row = []
+        for byte in range(256):
+            st, added = state, 0
+            for i in range(7, -1, -1):
+                n, st = _stuff_bit(st, (byte >> i) & 1)
+                added += n
+            row.append((added, st))
+        table.append(tuple(row))
+    return tuple(table)
+
+
+#: The stuffing rule a byte at a time (8 times fewer Python steps than bit by bit).
+_STUFF_TABLE = _stuff_table()
 
 
 def _crc15(value: int, width: int) -> int:
@@ -94,13 +124,17 @@ def exact_frame_bits(
         width += 8 * dlc
     value = value << 15 | _crc15(value, width)
     width += 15
-    # A stuff bit follows every run of five equal bits; it counts in the next run (it has
-    # that run's value), so a run of L bits entered with c such bits adds (c + L) // 5.
-    stuffed = carry = 0
-    for run in _RUNS.findall(format(value, f"0{width}b")):
-        c = carry + len(run)
-        stuffed += c // 5
-        carry = 1 if c % 5 == 0 else 0
+    # A stuff bit follows every run of five equal bits (and starts the next run): the
+    # leading width % 8 bits one by one, then whole bytes through the table.
+    stuffed = state = 0
+    lead = width % 8
+    for i in range(width - 1, width - 1 - lead, -1):
+        n, state = _stuff_bit(state, (value >> i) & 1)
+        stuffed += n
+    table = _STUFF_TABLE
+    for shift in range(width - lead - 8, -1, -8):
+        n, state = table[state][(value >> shift) & 0xFF]
+        stuffed += n
     return width + stuffed + _TAIL_BITS
 
 

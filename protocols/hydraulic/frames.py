@@ -214,6 +214,9 @@ def _encode(message: Message, base: int, node: int, signals: dict[str, Any]) -> 
     _check_node(node)
     arbitration_id = base + node
     for name, value in signals.items():
+        kind = type(value)
+        if kind is int or (kind is float and math.isfinite(value)):
+            continue  # the common case, checked first (the simulator encodes 2400 a second)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise FrameError(arbitration_id, f"signal {name!r} must be a number, got {value!r}")
         if isinstance(value, float) and not math.isfinite(value):

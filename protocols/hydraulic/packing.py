@@ -24,8 +24,22 @@ from typing import Any
 
 from cantools.database.can import Message
 
-#: (name, start bit, mask, sign bit or 0, conversion, lowest, highest value, raw lo, raw hi)
-_Field = tuple[str, int, int, int, Any, float, float, int, int]
+#: (name, start bit, mask, sign bit or 0, conversion, lowest, highest value, raw lo, raw hi,
+#: scale, offset, how to scale: 0 = round(v), 1 = round((v - offset) / scale), 2 = conversion)
+_Field = tuple[str, int, int, int, Any, float, float, int, int, Any, Any, int]
+
+
+def _linear(conversion: Any) -> tuple[Any, Any, int]:
+    """(scale, offset, kind) of a conversion, the arithmetic cantools itself does."""
+    inner = getattr(conversion, "_conversion", conversion)  # a named-value table wraps one
+    name = type(inner).__name__
+    scale, offset = inner.scale, inner.offset
+    if name == "IdentityConversion" or (name == "LinearConversion" and scale == 1
+                                        and offset == 0):
+        return scale, offset, 0
+    if name == "LinearConversion":
+        return scale, offset, 1
+    return scale, offset, 2  # e.g. LinearIntegerConversion: its own divmod arithmetic
 
 
 class SignalPacker:
@@ -49,7 +63,7 @@ class SignalPacker:
             else:
                 raw_lo, raw_hi, sign = 0, (1 << s.length) - 1, 0
             fields.append((s.name, s.start, (1 << s.length) - 1, sign, s.conversion,
-                           lo, hi, raw_lo, raw_hi))
+                           lo, hi, raw_lo, raw_hi, *_linear(s.conversion)))
         self._fields = tuple(fields)
         self.signal_names = frozenset(f[0] for f in fields)
 
@@ -60,11 +74,17 @@ class SignalPacker:
         (the caller checks types and finiteness first).
         """
         word = 0
-        for name, start, mask, _sign, conv, lo, hi, raw_lo, raw_hi in self._fields:
+        for (name, start, mask, _sign, conv, lo, hi, raw_lo, raw_hi, scale, offset,
+             kind) in self._fields:
             value = values[name]
             if not lo <= value <= hi:
                 return None
-            raw = conv.numeric_scaled_to_raw(value)
+            if kind == 0:
+                raw = round(value)
+            elif kind == 1:
+                raw = round((value - offset) / scale)
+            else:
+                raw = conv.numeric_scaled_to_raw(value)
             if not raw_lo <= raw <= raw_hi:
                 return None
             word |= (raw & mask) << start
@@ -74,9 +94,9 @@ class SignalPacker:
         """Scaled signal values of ``data`` (exactly :attr:`length` bytes), no named choices."""
         word = int.from_bytes(data, "little")
         out: dict[str, Any] = {}
-        for name, start, mask, sign, conv, *_ in self._fields:
+        for name, start, mask, sign, *_, scale, offset, _kind in self._fields:
             raw = (word >> start) & mask
             if sign and raw & sign:
                 raw -= sign << 1
-            out[name] = conv.raw_to_scaled(raw, False)
+            out[name] = raw * scale + offset  # cantools' raw_to_scaled of every kind here
         return out

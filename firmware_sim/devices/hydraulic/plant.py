@@ -115,6 +115,9 @@ class DrivePlant:
         self._g_hose = 1.0 / p.hose_resistance_pa_s_per_m3
         self._g_leak = p.leak_m3_per_s_per_bar / PA_PER_BAR
         self._c_fric = p.coulomb_n_per_bar / PA_PER_BAR  # N/Pa
+        self._half_hose = 0.5 * p.hose_volume_m3
+        self._lag_h = -1.0  # the substep the motor's lag factor was computed for
+        self._lag = 0.0
 
     # -- inputs -----------------------------------------------------------------------------
     def set_motor(self, velocity_m_s: float) -> None:
@@ -231,114 +234,140 @@ class DrivePlant:
                              f"{stiffness!r} N/m: both must be finite, stiffness >= 0")
         self._ext_n, self._ext_k, self._ext_x = float(force), float(stiffness), self.x_f_m
 
-    def _coulomb_n(self, p_f_pa: float) -> float:
-        return max(0.0, self.params.coulomb_n + self._c_fric * p_f_pa)
-
     def _substep(self, h: float) -> None:
+        # One implicit Euler substep (module docstring). Written for speed: the TUM hand
+        # runs 12 000 of these per simulated second. Parameters are read into locals, and
+        # what does not depend on the friction mode (the motor, the compliances, the
+        # contact's linearisation, the station node's elimination) is computed once, not
+        # per mode tried; every expression keeps the operation order of the plain
+        # formulation, so the result is the same to the last bit
+        # (tests/firmware_sim/hydraulic/test_plant_stepping.py holds it against that
+        # formulation, kept there as its reference).
         p = self.params
         # Motor: velocity servo with lag; the drive refuses to push past its limit.
         target = self._v_target
-        self.overpressure = target > 0 and self.pressure_bar >= p.motor_max_pressure_bar
-        if self.overpressure:
+        self.overpressure = over = (target > 0
+                                    and self.p_s_pa / PA_PER_BAR >= p.motor_max_pressure_bar)
+        if over:
             target = min(target, 0.0)
-        self.v_a_m_s += (target - self.v_a_m_s) * (1.0 - math.exp(-h / p.motor_time_constant_s))
-        x_a = self.x_a_m + self.v_a_m_s * h
-        if x_a <= 0.0 or x_a >= p.rack_stroke_m:
-            x_a = min(max(x_a, 0.0), p.rack_stroke_m)
+        if h != self._lag_h:
+            self._lag_h, self._lag = h, 1.0 - math.exp(-h / p.motor_time_constant_s)
+        v_a_old = self.v_a_m_s
+        self.v_a_m_s = v_a_old = v_a_old + (target - v_a_old) * self._lag
+        x_a_old = self.x_a_m
+        stroke = p.rack_stroke_m
+        x_a = x_a_old + v_a_old * h
+        if x_a <= 0.0 or x_a >= stroke:
+            x_a = min(max(x_a, 0.0), stroke)
             self.v_a_m_s = 0.0
-        v_a = (x_a - self.x_a_m) / h
+        v_a = (x_a - x_a_old) / h
         self.x_a_m = x_a
 
         # Volumes -> compliances (the station cylinder empties as the rack advances);
         # with entrained air the bulk modulus depends on each node's pressure.
-        half_hose = 0.5 * p.hose_volume_m3
-        c_s = ((p.station_dead_volume_m3 + self._area_a * (p.rack_stroke_m - x_a) + half_hose)
-               / p.bulk_modulus_pa(self.p_s_pa))
-        c_f = ((p.finger_dead_volume_m3 + self._area_f * self.x_f_m + half_hose)
-               / p.bulk_modulus_pa(self.p_f_pa))
+        ps_old, pf_old, x = self.p_s_pa, self.p_f_pa, self.x_f_m
+        half_hose = self._half_hose
+        a_f = self._area_f
+        if p.air_fraction <= 0.0:
+            e_s = e_f = p.effective_bulk_modulus_pa
+        else:
+            e_s, e_f = p.bulk_modulus_pa(ps_old), p.bulk_modulus_pa(pf_old)
+        c_s = (p.station_dead_volume_m3 + self._area_a * (stroke - x_a) + half_hose) / e_s
+        c_f = (p.finger_dead_volume_m3 + a_f * x + half_hose) / e_f
         if p.temperature_drift_c_per_s:
             # The oil warms up: its viscosity, and with it the hose resistance, falls.
             self._g_hose = 1.0 / (p.hose_resistance_pa_s_per_m3 * p.viscosity_factor(self.t_s))
+        g = self._g_hose
 
-        if self.external_load is not None:
+        # Contact: F = k_b·x − c_b, linear in the new x_F. The bar from the contact state
+        # at the start of the step; the world's load linearised.
+        external = self.external_load is not None
+        if external:
             self._sample_external_load()
-        x = self.x_f_m
+            k_b = self._ext_k
+            c_b = k_b * self._ext_x - self._ext_n
+        else:
+            bar = self.bar_position_m
+            if bar is not None and x > bar:
+                k_b = self.bar_stiffness_n_per_m
+                c_b = k_b * bar
+            else:
+                k_b = c_b = 0.0
+        preload = p.spring_preload_n
+        ext_force = self.external_force_n
+        spring = p.spring_n_per_m
+        sigma0 = p.presliding_stiffness_n_per_m
         mode = 0 if self.stuck else (1 if self.v_f_m_s > 0 else -1)
-        if mode != 0 and p.presliding_stiffness_n_per_m > 0:
+        if mode != 0 and sigma0 > 0:
             # Where the seal's bristles would be anchored if the piston stuck now: its
             # friction (the net force) then sits in a pre-sliding deflection.
-            self._anchor_m = x - self._net_force(self.p_f_pa, x) / p.presliding_stiffness_n_per_m
-        for _ in range(4):
-            p_s, p_f, x_new = self._solve(h, v_a, c_s, c_f, mode)
-            if x_new < 0.0 or x_new > p.finger_stroke_m:
+            self._anchor_m = x - self._net_force(pf_old, x) / sigma0
+        # Station: C_s (P_s − p_s)/h = A_A v_A − G (P_s − P_f)  ->  P_s = a0 + a1 P_f
+        cs_h = c_s / h
+        den = cs_h + g
+        a0 = (cs_h * ps_old + self._area_a * v_a) / den
+        a1 = g / den
+        # Finger: C_f (P_f − p_f)/h = G (P_s − P_f) − G_L P_f − A_F (X − x)/h, with the
+        # piston X = alpha + beta·P_f of the friction mode: the mode-free parts.
+        cf_h = c_f / h
+        num0 = cf_h * pf_old + g * a0
+        den0 = cf_h + g * (1.0 - a1) + self._g_leak
+        finger_stroke = p.finger_stroke_m
+        x_hold: float | None = None
+        for attempt in range(5):
+            if mode == 0 and (x_hold is not None or sigma0 <= 0):
+                alpha, beta = (x if x_hold is None else x_hold), 0.0
+            elif mode == 0:
+                # Pre-sliding (LuGre sigma_0, elasto-plastic form): stuck, the seal
+                # deflects like a spring from its anchor: sigma0·(x − anchor) = net force.
+                d = sigma0 + spring + k_b
+                alpha = (sigma0 * self._anchor_m - preload - ext_force + c_b) / d
+                beta = a_f / d
+            else:
+                b_h = p.viscous_n_s_per_m / h
+                d = b_h + spring + k_b
+                alpha = (b_h * x - preload - ext_force + c_b - mode * p.coulomb_n) / d
+                beta = (a_f - mode * self._c_fric) / d
+            p_f = (num0 - a_f * (alpha - x) / h) / (den0 + a_f * beta / h)
+            p_s = a0 + a1 * p_f
+            x_new = alpha + beta * p_f
+            if x_hold is not None:
+                break  # held at a stop: solved once more, done
+            if x_new < 0.0 or x_new > finger_stroke:
                 # Hit a stop: held there (stuck against the stop).
                 mode = 0
-                p_s, p_f, x_new = self._solve(h, v_a, c_s, c_f, 0,
-                                              x_hold=min(max(x_new, 0.0), p.finger_stroke_m))
-                break
+                x_hold = min(max(x_new, 0.0), finger_stroke)
+                continue
             if mode == 0:
                 # Stuck: the friction carries the net force (pre-sliding deflection
                 # included), up to the breakaway level.
-                net = self._net_force(p_f, x_new)
-                if abs(net) <= p.breakaway_ratio * self._coulomb_n(p_f):
+                if external:
+                    load = self._ext_n + self._ext_k * (x_new - self._ext_x)
+                elif bar is not None and x_new > bar:
+                    load = self.bar_stiffness_n_per_m * (x_new - bar)
+                else:
+                    load = 0.0
+                net = a_f * p_f - preload - ext_force - spring * x_new - load
+                if abs(net) <= p.breakaway_ratio * max(0.0, p.coulomb_n + self._c_fric * p_f):
                     break
                 mode = 1 if net > 0 else -1  # breaks away
-                continue
-            if (x_new - x) * mode > 0:
+            elif (x_new - x) * mode > 0:
                 break
-            mode = 0  # would reverse: the piston stops and sticks
+            else:
+                mode = 0  # would reverse: the piston stops and sticks
+            if attempt == 3:
+                break  # four modes tried: the last solution stands (the mode as re-chosen)
         # Oil cannot be pulled below vapour pressure: the column cavitates instead.
         self.p_s_pa, self.p_f_pa = max(p_s, CAVITATION_PA), max(p_f, CAVITATION_PA)
         self.v_f_m_s = (x_new - x) / h
         self.x_f_m = x_new
         self.stuck = mode == 0
 
+    def _coulomb_n(self, p_f_pa: float) -> float:
+        return max(0.0, self.params.coulomb_n + self._c_fric * p_f_pa)
+
     def _net_force(self, p_f: float, x_f: float) -> float:
         """Pressure force minus spring and contact force on the finger piston, N."""
         p = self.params
         return (self._area_f * p_f - p.spring_preload_n - self.external_force_n
                 - p.spring_n_per_m * x_f - self._load_force(x_f))
-
-    def _solve(self, h: float, v_a: float, c_s: float, c_f: float, mode: int,
-               x_hold: float | None = None) -> tuple[float, float, float]:
-        """Implicit Euler step for friction mode (0 stuck, ±1 sliding): (p_s, p_f, x_F)."""
-        p = self.params
-        x = self.x_f_m
-        a_f = self._area_f
-        g = self._g_hose
-        # Contact: F = k_b·x − c_b, linear in the new x_F. The bar from the
-        # contact state at the start of the step; the world's load linearised.
-        if self.external_load is not None:
-            k_b = self._ext_k
-            c_b = k_b * self._ext_x - self._ext_n
-        else:
-            contact = self.bar_position_m is not None and x > self.bar_position_m
-            k_b = self.bar_stiffness_n_per_m if contact else 0.0
-            c_b = k_b * (self.bar_position_m or 0.0) if contact else 0.0
-        sigma0 = p.presliding_stiffness_n_per_m
-        if mode == 0 and (x_hold is not None or sigma0 <= 0):
-            alpha, beta = (x if x_hold is None else x_hold), 0.0
-        elif mode == 0:
-            # Pre-sliding (LuGre sigma_0, elasto-plastic form): stuck, the seal deflects
-            # like a spring from its anchor: sigma0·(x − anchor) = net force.
-            d = sigma0 + p.spring_n_per_m + k_b
-            alpha = (sigma0 * self._anchor_m - p.spring_preload_n - self.external_force_n
-                     + c_b) / d
-            beta = a_f / d
-        else:
-            b_h = p.viscous_n_s_per_m / h
-            d = b_h + p.spring_n_per_m + k_b
-            alpha = (b_h * x - p.spring_preload_n - self.external_force_n + c_b
-                     - mode * p.coulomb_n) / d
-            beta = (a_f - mode * self._c_fric) / d
-        # Station: C_s (P_s − p_s)/h = A_A v_A − G (P_s − P_f)  ->  P_s = a0 + a1 P_f
-        cs_h = c_s / h
-        den = cs_h + g
-        a0 = (cs_h * self.p_s_pa + self._area_a * v_a) / den
-        a1 = g / den
-        # Finger: C_f (P_f − p_f)/h = G (P_s − P_f) − G_L P_f − A_F (X − x)/h
-        cf_h = c_f / h
-        p_f = ((cf_h * self.p_f_pa + g * a0 - a_f * (alpha - x) / h)
-               / (cf_h + g * (1.0 - a1) + self._g_leak + a_f * beta / h))
-        p_s = a0 + a1 * p_f
-        return p_s, p_f, alpha + beta * p_f
