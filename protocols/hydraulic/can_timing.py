@@ -80,17 +80,34 @@ def _stuff_table() -> tuple[tuple[tuple[int, int], ...], ...]:
 _STUFF_TABLE = _stuff_table()
 
 
+def _lead_table() -> tuple[tuple[tuple[int, int], ...], ...]:
+    """[k][bits] -> (stuff bits, state) after the first k (0..7) bits of a frame."""
+    table = []
+    for k in range(8):
+        row = []
+        for bits in range(1 << k):
+            st, added = 0, 0
+            for i in range(k - 1, -1, -1):
+                n, st = _stuff_bit(st, (bits >> i) & 1)
+                added += n
+            row.append((added, st))
+        table.append(tuple(row))
+    return tuple(table)
+
+
+#: The frame's leading width % 8 bits through the stuffing rule, from the start.
+_LEAD_TABLE = _lead_table()
+
+
 def _crc15(value: int, width: int) -> int:
-    """CRC-15/CAN of the ``width`` bits of ``value``, most significant bit first."""
+    """CRC-15/CAN of the ``width`` bits of ``value``, most significant bit first.
+
+    Byte-wise from the top of the next whole byte: the zero bits in front change
+    nothing (a zero register fed zeros stays zero).
+    """
     crc = 0
-    lead = width % 8
-    for i in range(width - 1, width - 1 - lead, -1):  # the bits before the whole bytes
-        nxt = ((value >> i) & 1) ^ ((crc >> 14) & 1)
-        crc = (crc << 1) & 0x7FFF
-        if nxt:
-            crc ^= _CRC15_POLY
     table = _CRC15_TABLE
-    for shift in range(width - lead - 8, -1, -8):
+    for shift in range((width + 7) // 8 * 8 - 8, -1, -8):
         crc = ((crc << 8) & 0x7FFF) ^ table[((crc >> 7) ^ (value >> shift)) & 0xFF]
     return crc
 
@@ -126,11 +143,8 @@ def exact_frame_bits(
     width += 15
     # A stuff bit follows every run of five equal bits (and starts the next run): the
     # leading width % 8 bits one by one, then whole bytes through the table.
-    stuffed = state = 0
     lead = width % 8
-    for i in range(width - 1, width - 1 - lead, -1):
-        n, state = _stuff_bit(state, (value >> i) & 1)
-        stuffed += n
+    stuffed, state = _LEAD_TABLE[lead][value >> (width - lead)]
     table = _STUFF_TABLE
     for shift in range(width - lead - 8, -1, -8):
         n, state = table[state][(value >> shift) & 0xFF]

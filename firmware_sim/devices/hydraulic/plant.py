@@ -118,6 +118,7 @@ class DrivePlant:
         self._half_hose = 0.5 * p.hose_volume_m3
         self._lag_h = -1.0  # the substep the motor's lag factor was computed for
         self._lag = 0.0
+        self._split: tuple[float, int, float] = (math.nan, 1, 0.0)  # dt -> (n, h) of step()
 
     # -- inputs -----------------------------------------------------------------------------
     def set_motor(self, velocity_m_s: float) -> None:
@@ -202,10 +203,14 @@ class DrivePlant:
     # -- integration ------------------------------------------------------------------------
     def step(self, dt_s: float) -> None:
         """Advance by ``dt_s`` seconds of simulated time (split into substeps)."""
-        if not dt_s >= 0 or not math.isfinite(dt_s):
-            raise ValueError(f"dt_s must be a finite time >= 0, got {dt_s}")
-        n = max(1, math.ceil(dt_s / self.params.max_substep_s - 1e-9))
-        h = dt_s / n
+        if dt_s == self._split[0]:  # the same step as last time (checked then): its split
+            n, h = self._split[1], self._split[2]
+        else:
+            if not dt_s >= 0 or not math.isfinite(dt_s):
+                raise ValueError(f"dt_s must be a finite time >= 0, got {dt_s}")
+            n = max(1, math.ceil(dt_s / self.params.max_substep_s - 1e-9))
+            h = dt_s / n
+            self._split = (dt_s, n, h)
         if h <= 0:
             return
         for _ in range(n):
