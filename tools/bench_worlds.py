@@ -18,13 +18,15 @@ Figures per hand, read from the simulator's backdoor ``stats`` at the start and 
 of the run: ``rtf`` = simulated time advanced / wall time (the simulator keeps up
 with real time when it is 1; below 1 it falls behind), ``sim_cpu_per_wall`` (the
 simulator process's CPU seconds per wall second, all its threads),
-``sim_cpu_per_sim_s`` (its CPU seconds per simulated second: the cost, which does
-not depend on how much CPU the machine had to give) and ``sim_capacity_x`` = 1 /
-that (how many times real time one free core would carry it; the simulator is one
-Python process, so its threads share one core's worth under the GIL). Host side: achieved loop
-rate, deadline misses, cycle time p50/p99/max, host CPU per wall second, faults the
-drivers reported. TUM adds ``max_lag_s``: the worst lag of the drives' 1 ms
-lock-step behind the wall clock.
+``sim_cpu_per_sim_s`` (its CPU seconds per simulated second: the cost, which
+depends little on how much CPU the machine had to give; quote it next to the rtf),
+``sim_capacity_x`` = 1 / that (how many times real time one free core would carry
+it; the simulator is one Python process, so its threads share one core's worth
+under the GIL) and ``load_1min`` (the machine's 1-minute load average before and
+after the hand's run: on a shared machine the rtf says more about the load than
+about the simulator). Host side: achieved loop rate, deadline misses, cycle time
+p50/p99/max, host CPU per wall second, faults the drivers reported. TUM adds
+``max_lag_s``: the worst lag of the drives' 1 ms lock-step behind the wall clock.
 
 Usage: ``.venv/bin/python tools/bench_worlds.py [--hands ruth,srrs,heidari,tum]
 [--seconds 10] [--output FILE]``. Timing depends on the machine's load: run it on
@@ -234,6 +236,7 @@ def bench_hand(hand: str, seconds: float) -> dict[str, Any]:
     """Run ``hand``'s simulator and its host loop for ``seconds``; the figures."""
     rate = _loop_rate(hand)
     period = 1.0 / rate
+    load_before = os.getloadavg()[0]
     with SimulatorProcess(["hand", "--profile", str(CONFIGS / f"{hand}.toml")]) as sim:
         door = SimulatorBackdoor(sim.endpoints["backdoor"])
         loop = LOOPS[hand](hand, sim.endpoints, door)
@@ -272,6 +275,9 @@ def bench_hand(hand: str, seconds: float) -> dict[str, Any]:
     out: dict[str, Any] = {
         "loop_rate_hz": rate, "seconds": round(wall, 3),
         "rtf": round(sim_s / sim_wall, 4),
+        # the 1-minute load average before and after this hand's run: rtf and the host's
+        # figures depend on it (2 cores shared), the CPU cost per simulated second hardly
+        "load_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "sim_cpu_per_wall": round(sim_cpu_s / sim_wall, 3),
         "sim_cpu_per_sim_s": round(sim_cpu_s / sim_s, 3) if sim_s > 0 else None,
         "sim_capacity_x": round(sim_s / sim_cpu_s, 2) if sim_cpu_s > 0 else None,
