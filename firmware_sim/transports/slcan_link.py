@@ -6,8 +6,8 @@ bus instead of a ``virtual`` channel. It models the same wire: every frame
 still occupies the bus for its exact bit time, reaches the host only once its
 last bit has passed, and a host frame reaches the devices only once its last
 bit has passed. What it saves is the machinery between the two ends, which
-cost the whole TUM hand more CPU than the drive physics (docs/world_tum.md,
-"Simulator speed"): python-can's virtual bus deep-copies every frame per
+cost the whole TUM hand more CPU than the drive physics (docs/simulated_hands.md,
+"What the TUM hand's CPU goes to"): python-can's virtual bus deep-copies every frame per
 receiver and wakes a reader thread per frame, the adapter's transmit thread
 woke once per host frame, and the pty writer once per device frame.
 
