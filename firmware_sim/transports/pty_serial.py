@@ -36,26 +36,16 @@ import itertools
 import logging
 import os
 import select
-import termios
 import threading
 import time
 import tty
 from collections.abc import Callable, Sequence
 
 from firmware_sim.faults import ByteFaults
+from firmware_sim.transports.pacing import arrive_at, sleep_until, tighten_timer_slack
+from firmware_sim.transports.uart import garble, termios_baud
 
 log = logging.getLogger(__name__)
-
-#: termios speed constants -> baud rate, for reading back what the client set.
-_TERMIOS_BAUDS: dict[int, int] = {
-    getattr(termios, f"B{rate}"): rate
-    for rate in (
-        1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000,
-        576000, 921600, 1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000,
-        4000000,
-    )
-    if hasattr(termios, f"B{rate}")
-}
 
 ReceiveCallback = Callable[[bytes, float], None]
 
@@ -133,11 +123,7 @@ class PtySerialEndpoint:
 
     def client_baud(self) -> int | None:
         """The baud rate the client configured on the pty, if a standard one."""
-        try:
-            attrs = termios.tcgetattr(self._slave)
-        except (termios.error, OSError):
-            return None
-        return _TERMIOS_BAUDS.get(attrs[5])  # ospeed
+        return termios_baud(self._slave)
 
     def baud_matches(self) -> bool:
         """False if the client set a standard baud rate different from ours."""
@@ -247,7 +233,7 @@ class PtySerialEndpoint:
         return True
 
     def _write_loop(self) -> None:
-        _tighten_timer_slack()
+        tighten_timer_slack()
         while True:
             with self._lock:
                 while (not self._queue or self._busy) and not self._closed:
@@ -266,7 +252,7 @@ class PtySerialEndpoint:
     def _transmit(self, parts: tuple[tuple[float, bytes], ...]) -> None:
         if not self.wire_timing:
             for at, data in parts:
-                _sleep_until(at)
+                sleep_until(at)
                 self._write_master(data)
             return
         # Half-duplex wire: a transmission waits for the line to be free. The whole
@@ -302,9 +288,9 @@ class PtySerialEndpoint:
             # is what a reader waits for.
             wake = min(chain_end, max(start + (sent + 1) * byte_time, now + PACE_CHUNK_S))
             if wake == chain_end:
-                _arrive_at(chain_end)
+                arrive_at(chain_end)
             else:
-                _sleep_until(wake)
+                sleep_until(wake)
         self._line_free = chain_end
 
     @property
@@ -322,7 +308,7 @@ class PtySerialEndpoint:
         this message is counted in :attr:`bytes_lost`.
         """
         if not self.baud_matches():
-            data = _garble(data)
+            data = garble(data)
         view = memoryview(data)
         deadline: float | None = None
         while view:
@@ -352,7 +338,7 @@ class PtySerialEndpoint:
 
     # -- receiving ----------------------------------------------------------
     def _read_loop(self) -> None:
-        _tighten_timer_slack()  # replies may be paced from here (transmit_here)
+        tighten_timer_slack()  # replies may be paced from here (transmit_here)
         poller = select.poll()
         poller.register(self._master, select.POLLIN)
         poller.register(self._wake_r, select.POLLIN)
@@ -397,7 +383,7 @@ class PtySerialEndpoint:
         if not self.connected:
             return
         if not self.baud_matches():
-            chunk = _garble(chunk)
+            chunk = garble(chunk)
         callback = self._on_receive
         if callback is not None:
             try:
@@ -413,41 +399,3 @@ WRITE_STALL_S = 1.0
 #: bursts (as a USB adapter's latency timer also makes them), never early, and one
 #: wake-up per ms of reply keeps long reply chains cheap.
 PACE_CHUNK_S = 0.001
-
-
-def _tighten_timer_slack() -> None:
-    """Ask Linux for 1 µs timer slack on this thread (default 50 µs), so sleeps end
-    within microseconds of their deadline. Best effort: elsewhere it does nothing."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        pr_set_timerslack = 29
-        libc.prctl(pr_set_timerslack, 1000, 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
-
-
-#: The end of a transmission is met by sleeping until this long before it, then
-#: polling the clock: a thread woken from sleep on a virtual machine often runs
-#: 50-100 µs late, which at 1 Mbps is five to ten characters. The spin costs CPU
-#: only while bytes are on the modelled wire; an idle port still sleeps.
-SPIN_S = 0.00012
-
-
-def _arrive_at(deadline: float) -> None:
-    """Return at ``deadline`` (monotonic s), never before, within a few µs."""
-    _sleep_until(deadline - SPIN_S)
-    while time.monotonic() < deadline:
-        pass
-
-
-def _sleep_until(deadline: float) -> None:
-    delay = deadline - time.monotonic()
-    if delay > 0:
-        time.sleep(delay)
-
-
-def _garble(data: bytes) -> bytes:
-    """What a UART at the wrong baud rate makes of ``data``: deterministic junk."""
-    return bytes(((b * 73) ^ 0x5A) & 0xFF for b in data)
