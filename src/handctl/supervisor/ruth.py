@@ -114,7 +114,7 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
         self.outcome = ""
 
     def _request_move_to(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
-        if self.state != "holding" or self.grasp is None or self.obs is None:
+        if self.resting_state != "holding" or self.grasp is None or self.obs is None:
             raise RequestError("move_to", None, f"no object is held (state {self.state})")
         if "pose" not in values:
             raise RequestError("move_to", "pose", "required parameter missing")

@@ -163,9 +163,19 @@ class SharedPart:
             self.recoveries = 0
             self.fire("rearm", {}, f"re-armed by {method}")
 
+    def transient_hold(self) -> bool:
+        """The monitor froze the hand on late or stale data: it resumes by itself."""
+        return self._top == "fault_hold" and self.hold_cause == "monitor"
+
+    @property
+    def resting_state(self) -> str:
+        """The phase a request is judged against: the present one or, in a transient
+        hold, the one the hand resumes (the request then waits, :meth:`_drop`)."""
+        return self.paused_phase if self.transient_hold() else self._leaf
+
     def _can_rearm(self, method: str) -> None:
         if self._top in ("safe", "stopped", "fault_hold", "recovering", "disabled") and \
-                SEVERITY_ORDER[self.assessment.level] > 1:
+                SEVERITY_ORDER[self.assessment.level] > 1 and not self.transient_hold():
             raise RequestError(method, None, f"hand is in {self._top}: "
                                              f"{'; '.join(self.assessment.reasons) or self.reason}")
         if self._top in ("recovering", "disabled"):
@@ -174,7 +184,8 @@ class SharedPart:
     def _request_grasp(self, values: dict[str, Any]) -> tuple[Callable[[], None],
                                                              dict[str, Any]]:
         self._can_rearm("grasp")
-        if self._top == "fault_hold" or (self._top == "active" and self._leaf != "idle"):
+        if (self._top == "fault_hold" and self.resting_state != "idle") or \
+                (self._top == "active" and self._leaf != "idle"):
             raise RequestError("grasp", None, f"the hand is busy ({self._leaf}); "
                                               "release or stop first")
         plan, reply = self.plan_grasp(values)
@@ -212,7 +223,7 @@ class SharedPart:
         escalates to the safe state, or ``stop``/``emergency_stop`` arrives.
         """
         pending = self._applying
-        if pending is not None and self._top == "fault_hold" and self.hold_cause == "monitor":
+        if pending is not None and self.transient_hold():
             self._deferred.append(pending)
             if not pending.waiting:
                 pending.waiting = True

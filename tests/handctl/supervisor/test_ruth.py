@@ -610,3 +610,27 @@ def test_a_hold_during_the_check_resumes_with_the_grasp_found_before_it(rig):
     feed.position[k], feed.faults = saved, []
     feed.run(sup, 200, plant, until=lambda: sup.state == "holding")
     assert sup.state == "holding", sup.status()["reason"]
+
+
+def test_requests_sent_during_a_transient_hold_are_taken_and_wait_for_it(rig):
+    """A user's grasp or move_to that arrives while the monitor holds the hand on a late
+    cycle is accepted and applied when the hold clears (it was refused as "busy" or "no
+    object is held", and tools/soak_hands.py counted a failed cycle)."""
+    sup, feed, plant = rig
+    feed.step(sup, plant)
+    feed.lateness_s = 0.06
+    feed.step(sup, plant)
+    feed.lateness_s = 0.0
+    assert sup.top == "fault_hold" and sup.resting_state == "idle"
+    assert sup.request("grasp", {})["accepted"]
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "holding")
+    assert sup.state == "holding"
+    feed.lateness_s = 0.06
+    feed.step(sup, plant)
+    feed.lateness_s = 0.0
+    x, y, phi = MODEL.pose(START["palm_left"], START["palm_right"])
+    assert sup.request("move_to", {"pose": [x + 3.0, y + 3.0, math.degrees(phi)]})["accepted"]
+    feed.run(sup, 200, plant, until=lambda: sup.state == "manipulating")
+    assert sup.state == "manipulating"
+    with pytest.raises(RequestError, match="busy"):
+        sup.request("grasp", {})
