@@ -156,10 +156,11 @@ class SrrsWorld:
         light-bulb task: the bulb's socket holds it while the hand opens and regrasps, a
         release-regrasp-rotate cycle; without it an opened hand drops the object). It is
         let go again once the fingers have opened (every fingertip below ``lift_force_n``)
-        and all three press on it again: at once, not after the start's ``lift_after_s``
-        of stillness, because the hand turns it on as soon as its grasp is checked.
-        Returns the phase (``placed`` if taken; an object already placed or dropped is
-        left as it is)."""
+        and all three press on it again with the motors still for ``lift_after_s``, as at
+        the start: the socket holds the bulb until the hand's grip has settled, so the
+        squeeze builds up against the socket, not against the free object (the R2 springs
+        turn a free object as the squeeze changes, docs/world_srrs.md). Returns the phase
+        (``placed`` if taken; an object already placed or dropped is left as it is)."""
         if self.phase == "released" and self.rigid is not None:
             self.rigid.hold_here()
             self.phase = "placed"
@@ -323,9 +324,11 @@ class SrrsWorld:
         if self._regrasp == "opening" and not any(pressing):
             self._regrasp = "closing"  # the fingers have opened: the next grasp takes it
         elif self._regrasp == "closing" and all(pressing):
-            self._regrasp = ""
-            self.let_go()  # the fingers grip it again: the socket lets them turn it
-        if self.phase == "placed" and self.auto_let_go and not self._regrasp:
+            # the fingers grip it again: the socket lets go once the grip has settled
+            self._regrasp = "settling"
+            self._still_s = 0.0
+        if self.phase == "placed" and (self.auto_let_go or self._regrasp == "settling") \
+                and self._regrasp in ("", "settling"):
             # the operator lets go of an object the fingers close on, not of one that has
             # pushed a finger back against its open stop (it rests on the fingertips)
             open_stop = p.theta1_limits_rad[0] + 0.02
@@ -334,6 +337,7 @@ class SrrsWorld:
                     and all(q > open_stop for q in self.theta1)):
                 self._still_s += dt_s
                 if self._still_s >= p.lift_after_s:
+                    self._regrasp = ""
                     self.let_go()
             else:
                 self._still_s = 0.0

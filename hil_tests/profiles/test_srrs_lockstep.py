@@ -17,12 +17,14 @@ from lockstep import Lockstep
 from scipy.spatial.transform import Rotation
 
 from handctl.kinematics.srrs import rotation_matrix
+from handctl.supervisor.requests import RequestError
 
 pytestmark = pytest.mark.backdoor("dynamixel")
 
 #: the object's rotation after a 10° rotate about x is within this of the command (measured
-#: 3.7°: the open-loop IK turns it 8.0° about an axis 20° off x, the pads' compliance)
-ROTATION_TOLERANCE_DEG = 5.0
+#: 0.45° with the compliant grasp's goals, tracked; the rigid IK's goals gave 3.7°: 8.0°
+#: about an axis 20° off x)
+ROTATION_TOLERANCE_DEG = 1.5
 
 
 @pytest.fixture
@@ -70,22 +72,35 @@ def test_a_rotation_about_x_turns_the_held_object_as_commanded(srrs: Lockstep) -
     assert "rotated 10.0° in 1 cycle(s), open loop" in srrs.supervisor.outcome
 
 
+def test_a_turn_about_z_is_planned_in_the_cycles_the_grasp_can_transmit(srrs: Lockstep) -> None:
+    """About +z the grasp unloads (the R2 springs, docs/hand_sequences.md): the plan's
+    cycles are as large as the contact forces allow (the compliant grasp's statics), not
+    ``max_cycle_deg``; a rotation the grasp cannot do within ``max_cycles`` is refused."""
+    _held(srrs)
+    reply = srrs.supervisor.request("rotate", {"axis": [0, 0, 1], "angle_deg": 6.0,
+                                               "max_cycle_deg": 20.0})
+    assert reply["cycles"] >= 3 and max(reply["cycle_deg"]) < 3.0, reply
+    assert sum(reply["cycle_deg"]) == pytest.approx(6.0)
+    x = srrs.supervisor.request("rotate", {"axis": [1, 0, 0], "angle_deg": 6.0})
+    assert x["cycles"] == 1, x   # about x the grasp carries it in one
+    with pytest.raises(RequestError, match="max_cycles"):
+        srrs.supervisor.request("rotate", {"axis": [0, 0, 1], "angle_deg": 60.0})
+
+
 def test_a_large_rotation_runs_release_regrasp_cycles_and_keeps_the_object(
         srrs: Lockstep) -> None:
-    """The light-bulb task: 15° about z in cycles of 5°; the socket (backdoor ``catch``)
-    holds the object while the hand reopens. Every cycle is release -> regrasp -> check ->
-    rotate; the object is never dropped, and the rotation ends either complete or with the
-    report of a regrasp that landed off the plan: the open-loop IK turns the object only
-    about a third of the command about z in this world and partly about other axes, so
-    the regrasp lands 0.11-0.12 rad from the planned angles after one or two cycles
-    (regrasp_tolerance_rad 0.05); the supervisor reports it and keeps holding."""
+    """The light-bulb task: 5° about z in the cycles the grasp allows; the socket (backdoor
+    ``catch``) holds the object while the hand reopens. Every cycle is release -> regrasp
+    -> settle -> check -> rotate; the object is never dropped, and the rotation ends either
+    complete or with the report of a regrasp that landed off the plan (regrasp_tolerance_rad
+    0.05): the socket lets go of the regrasped object with a jolt of a few tenths of a
+    degree about z, and about z the grasp is soft; the supervisor reports it and holds."""
     r0 = _held(srrs)
-    reply = srrs.supervisor.request("rotate", {"axis": [0, 0, 1], "angle_deg": 15.0,
-                                               "max_cycle_deg": 5.0})
-    assert reply["cycles"] == 3
+    reply = srrs.supervisor.request("rotate", {"axis": [0, 0, 1], "angle_deg": 5.0})
+    assert reply["cycles"] >= 2
     srrs.step()
     seen: list[str] = []
-    end = srrs.t_s + 20.0
+    end = srrs.t_s + 30.0
     while srrs.t_s < end:
         srrs.step()
         state = srrs.state()
@@ -102,9 +117,9 @@ def test_a_large_rotation_runs_release_regrasp_cycles_and_keeps_the_object(
     truth = srrs.truth()
     assert truth["object"]["phase"] == "released" and len(truth["contacts"]) == 3
     outcome = srrs.supervisor.outcome
-    assert "rotated 15.0° in 3 cycle(s)" in outcome or (
+    assert f"rotated 5.0° in {reply['cycles']} cycle(s)" in outcome or (
         "rotation stopped after" in outcome and "the regrasp landed" in outcome), outcome
-    assert np.linalg.norm(_turned(srrs, r0)) > math.radians(3.0)  # it did turn
+    assert np.linalg.norm(_turned(srrs, r0)) > math.radians(1.0)  # it did turn
 
 
 def test_without_the_socket_an_opened_hand_drops_the_object(srrs: Lockstep) -> None:

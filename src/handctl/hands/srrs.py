@@ -54,6 +54,7 @@ from handctl.kinematics.srrs import (
     hand_forward,
     type2_condition,
 )
+from handctl.kinematics.srrs_compliance import GraspCompliance
 from handctl.manipulation.srrs_rotation import SrrsGrasp
 
 #: the joints, in the hand's order (fixed by the supervisor: handctl.supervisor.srrs)
@@ -88,6 +89,13 @@ class GraspSection(msgspec.Struct, forbid_unknown_fields=True):
     contact_current_a: float = 0.22
     #: ... at a standstill (every finger slower than this, °/s): the estimate's grasp
     still_deg_s: float = 3.0
+    #: the held grasp's stiffnesses (handctl.kinematics.srrs_compliance): R2 return
+    #: springs, fingertip pads, and the servos' position loop (Goal Current per rad of
+    #: position error in current-based position mode); all four or none
+    r2_spring_nm_per_rad: float | None = None
+    pad_normal_n_per_mm: float | None = None
+    pad_shear_n_per_mm: float | None = None
+    position_gain_a_per_rad: float | None = None
 
 
 class SrrsProfileFile(CommonProfile, forbid_unknown_fields=True):
@@ -177,7 +185,27 @@ def _model(p: str, raw: SrrsProfileFile) -> SrrsModel:
                      closed_rad=math.radians(g.closed_deg),
                      torque_per_amp_nm=g.torque_per_amp_nm, mu=g.mu,
                      object_mass_kg=g.object_mass_kg,
-                     max_type2_condition=g.max_type2_condition)
+                     max_type2_condition=g.max_type2_condition,
+                     compliance=_compliance(p, g))
+
+
+_COMPLIANCE_KEYS = ("r2_spring_nm_per_rad", "pad_normal_n_per_mm", "pad_shear_n_per_mm",
+                    "position_gain_a_per_rad")
+
+
+def _compliance(p: str, g: GraspSection) -> GraspCompliance | None:
+    """The grasp's stiffnesses, if the profile gives them (all four keys or none)."""
+    given = [k for k in _COMPLIANCE_KEYS if getattr(g, k) is not None]
+    if not given:
+        return None
+    if len(given) != len(_COMPLIANCE_KEYS):
+        missing = [k for k in _COMPLIANCE_KEYS if k not in given]
+        raise ConfigError(p, f"grasp.{missing[0]}", "missing: the grasp's stiffnesses are "
+                          f"given all together ({', '.join(_COMPLIANCE_KEYS)}) or not at all")
+    values = {k: finite(p, f"grasp.{k}", getattr(g, k), positive=True) for k in given}
+    return GraspCompliance(values["r2_spring_nm_per_rad"], values["pad_normal_n_per_mm"],
+                           values["pad_shear_n_per_mm"],
+                           values["position_gain_a_per_rad"] * g.torque_per_amp_nm)
 
 
 class SrrsHand(Hand):

@@ -25,6 +25,7 @@ cone (μ_max = 1, seed 002 §III.A).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -43,7 +44,8 @@ from handctl.grasp.srrs_grasp import (
 )
 from handctl.grasp.stability import contact_wrenches, is_stable
 from handctl.hands.contacts import normalised
-from handctl.kinematics.srrs import BETA_INIT_OPTIMAL_RAD, SrrsDesign
+from handctl.kinematics.srrs import BETA_INIT_OPTIMAL_RAD, SrrsDesign, hand_inverse
+from handctl.kinematics.srrs_compliance import GraspCompliance, GraspResponse, grasp_response
 from handctl.manipulation.srrs_rotation import SrrsGrasp
 
 FloatArray = npt.NDArray[np.float64]
@@ -84,6 +86,9 @@ class SrrsModel:
     object_mass_kg: float = OBJECT_MASS_KG
     #: a rotation step closer than this to a Type-2 singularity is refused
     max_type2_condition: float = 1e3
+    #: the held grasp's stiffnesses (R2 springs, pads, servo loop); None: the rotation's
+    #: goals are the rigid IK's (:mod:`handctl.kinematics.srrs_compliance`)
+    compliance: GraspCompliance | None = None
 
     def __post_init__(self) -> None:
         if not self.open_rad < self.closed_rad:
@@ -133,3 +138,20 @@ class SrrsModel:
         margins = friction_margin(forces.forces_n, normals, self.mu)
         return FrictionConeResult(stable, forces.forces_n, np.asarray(margins),
                                   float(forces.condition))
+
+    def response(self, grasp: SrrsGrasp, rotation: npt.ArrayLike | None = None
+                 ) -> GraspResponse | None:
+        """The held grasp's linear response to goal increments (None without a
+        ``compliance``), at the grasp turned by ``rotation`` (default: as grasped). The
+        legs' angles there are the rigid IK's; R2 at the grasp is taken at β_init
+        (seed 002 §V.A), the normals those of :meth:`contacts`."""
+        if self.compliance is None:
+            return None
+        r = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
+        tips, normals, _ = self.contacts(grasp)
+        theta, beta = hand_inverse(self.design, tips, r, grasp.theta1_grasp_rad)
+        # the supervisor makes the fingers reach their planned angles (it tracks them):
+        # the servos enter as stiff
+        stiff = dataclasses.replace(self.compliance, servo_nm_per_rad=math.inf)
+        return grasp_response(self.design, tips @ r.T, theta, beta, normals @ r.T, stiff)
+

@@ -82,6 +82,13 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         self.segment_end = SegmentEnd()
         self.rotated_rad = 0.0
         self.orientation = np.eye(3)
+        #: a compliant rotation cycle: the goals' lead over the fingers at its start (the
+        #: holding torque, bumpless), the fingers' angles then, the tracking integral (rad)
+        self.lead0 = np.zeros(3)
+        self.theta0 = np.zeros(3)
+        self.bias = np.zeros(3)
+        self.track_t = 0.0
+        self._track_error = np.zeros(3)
 
     # -- requests -----------------------------------------------------------------------------
     def plan_grasp(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
@@ -112,7 +119,8 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         cycle_max = math.radians(values.get("max_cycle_deg", self.params.max_cycle_deg))
         theta_now = self.model.theta([self.value(f, "position") for f in FINGERS])
         task = plan_task(self.model, self.hand, self.params, self.held.grasp, axis, total,
-                         cycle_max, self.orientation.copy(), theta_now, self.current_a)
+                         cycle_max, self.orientation.copy(), theta_now, self.current_a,
+                         self.held.mass_kg)
         segments, paths = task.segments, task.paths
 
         def apply() -> None:
@@ -142,7 +150,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
 
     def _squeeze(self) -> dict[str, Setpoint]:
         assert self.held is not None
-        return self._fingers(self.held.goal_rad, self.current_a)
+        return self._fingers(self.held.goal_rad, self.held.current_a or self.current_a)
 
     # -- phases ------------------------------------------------------------------------------
     def enter_idle(self) -> None:
@@ -251,7 +259,14 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
     @guard
     def rotation_pending(self) -> tuple[bool, dict[str, Any]]:
         t = self.task
-        return (t is not None and self.cycle_index < t.cycles), {"cycle": self.cycle_index}
+        settled = self.in_phase_s() >= self.params.regrasp_settle_s
+        return (t is not None and self.cycle_index < t.cycles and settled), {
+            "cycle": self.cycle_index, "settled": settled}
+
+    @guard
+    def no_rotation_pending(self) -> tuple[bool, dict[str, Any]]:
+        t = self.task
+        return (t is None or self.cycle_index >= t.cycles), {"cycle": self.cycle_index}
 
     def enter_holding(self) -> None:
         self.slip_watch.reset()
@@ -279,6 +294,10 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         path = t.paths[self.cycle_index]
         here = self.model.theta(held.contact_rad)
         self.offset_rad = here - path[0]
+        self.theta0 = self.model.theta(self._positions())
+        self.lead0 = self.model.theta(self._bumpless_goals()) - self.theta0
+        self.bias = np.zeros(3)
+        self.track_t = self.t_s
         if self.cycle_index > 0 and float(np.max(np.abs(self.offset_rad))) > \
                 self.params.regrasp_tolerance_rad:
             self.outcome = (f"rotation stopped after {self.cycle_index} of {t.cycles} cycles "
@@ -316,12 +335,17 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         while self.step_index < due and float(np.max(np.abs(
                 path[self.step_index + 1] - here))) <= p.max_lead_rad:
             self.step_index += 1
-        # the goal presses only rotate_squeeze_rad beyond the IK contact: position control
-        # (a saturated squeeze would leave the orientation to the torque balance)
         contact = self.model.positions(path[self.step_index])
         at_end = self.segment_end.done(self.t_s, path, here,
                                        self.step_index == len(path) - 1, p)
-        goal = self._squeeze_goal(contact, p.rotate_squeeze_rad)
+        if t.goals:
+            goal = self._track(t.goals[self.cycle_index], here)
+            at_end = self.segment_end.tracked(self.t_s, self._track_error,
+                                              self.step_index == len(path) - 1, p)
+        else:
+            # the goal presses only rotate_squeeze_rad beyond the IK contact: position
+            # control (a saturated squeeze would leave the orientation to the torque balance)
+            goal = self._squeeze_goal(contact, p.rotate_squeeze_rad)
         if at_end and self.held is not None:
             self.segment_complete = True
             self.rotated_rad += t.segments[self.cycle_index]
@@ -330,7 +354,43 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             # the rotated object is held where the IK put it (the torque-mode squeeze
             # would let the three equal torques turn it back)
             self.held.goal_rad = goal
+            self.held.current_a = max(self.current_a, p.rotate_current_a)
         return self._fingers(goal, max(self.current_a, p.rotate_current_a))
+
+    def _track(self, increments: np.ndarray, here: np.ndarray) -> np.ndarray:
+        """Goals that make the fingers follow the compliant plan's motor angles (from the
+        cycle's start): the plan's angle, the start's lead (the holding torque) and an
+        integral of the tracking error (the servos' P-only loop leaves one under load),
+        bounded by what ``rotate_current_a`` can use."""
+        p = self.params
+        comp = self.model.compliance
+        assert comp is not None
+        target = self.theta0 + increments[self.step_index]
+        err = np.where(np.isfinite(here), target - here, 0.0)
+        dt = min(max(self.t_s - self.track_t, 0.0), 0.05)
+        self.track_t = self.t_s
+        amps_per_rad = comp.servo_nm_per_rad / self.model.torque_per_amp_nm
+        room = p.rotate_current_a / amps_per_rad
+        self.bias = np.clip(self.bias + p.rotate_track_gain_per_s * err * dt, -room, room)
+        self._track_error = err
+        hi = np.array([self.joint[f].upper for f in FINGERS])
+        lo = np.array([self.joint[f].lower for f in FINGERS])
+        return np.asarray(np.clip(self.model.positions(target + self.lead0 + self.bias),
+                                  lo, hi))
+
+    def _bumpless_goals(self) -> np.ndarray:
+        """Goals in the position loop's linear range that ask for the torque the fingers
+        press with now (measured position + present current / position gain), so the
+        rotation starts without a jolt; the holding goals saturate the Goal Current."""
+        comp = self.model.compliance
+        pos = self._positions()
+        if comp is None:
+            return pos
+        amps_per_rad = comp.servo_nm_per_rad / self.model.torque_per_amp_nm
+        cur = np.array([self.value(f, "effort") for f in FINGERS])
+        lead = np.where(np.isfinite(cur), cur, self.current_a) / amps_per_rad
+        hi = np.array([self.joint[f].upper for f in FINGERS])
+        return np.asarray(np.minimum(pos + lead, hi))
 
     def _squeeze_goal(self, contact: np.ndarray, squeeze_rad: float | None = None
                       ) -> np.ndarray:

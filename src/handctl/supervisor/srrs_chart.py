@@ -49,8 +49,19 @@ class SrrsParams:
     rotate_squeeze_rad: float = math.radians(1.5)
     #: Goal Current while rotating: a limit above what the position controller asks for,
     #: so a finger that has to push the object along is not stopped by its current limit
-    #: while the others resist in position control (docs/world_srrs.md: 0.8 A)
-    rotate_current_a: float = 0.8
+    #: (the fingers' 1.0 A limit: the rotation's goals ask for up to ~0.6 A)
+    rotate_current_a: float = 1.0
+    #: after a regrasp the grip settles this long (checking) before the next cycle turns:
+    #: the socket of the light-bulb task holds the object until the squeeze has built up
+    #: (firmware_sim world ``catch``: 0.3 s still, then 0.2 s to let go)
+    regrasp_settle_s: float = 0.6
+    #: the fingers follow a compliant plan's angles (the tracking integral's gain, 1/s) ...
+    rotate_track_gain_per_s: float = 8.0
+    #: ... and a compliant cycle has ended once they are this close, rad
+    track_tolerance_rad: float = 0.004
+    #: a rotation step is planned only where every contact is predicted to press at least
+    #: this hard (the compliant grasp's statics, :func:`.srrs_plan.compliant_goals`), N
+    min_rotate_normal_n: float = 1.0
     #: a finger's current below this while holding is a lost contact
     contact_lost_current_a: float = 0.08
     #: how long a lost contact must last to be a slip
@@ -119,7 +130,7 @@ class SrrsChart(StateChart):
         contact = closing.to(checking, cond="contact_detected")
         no_object = closing.to(releasing, cond="closed_empty")
         resume_rotation = checking.to(rotating, cond=["grasp_ok", "rotation_pending"])
-        checked = checking.to(holding, cond="grasp_ok")
+        checked = checking.to(holding, cond=["grasp_ok", "no_rotation_pending"])
         rejected = checking.to(releasing, cond="grasp_rejected")
         failed = preshape.to(releasing) | closing.to(releasing) | checking.to(releasing)
         rotate = holding.to(rotating)

@@ -19,6 +19,7 @@ from handctl.actuator import Setpoint
 from handctl.errors import LimitError
 from handctl.hands.srrs_model import SrrsModel
 from handctl.kinematics.srrs import UnreachableError, rotation_matrix
+from handctl.kinematics.srrs_compliance import cone_margins
 from handctl.manipulation.srrs_rotation import (
     RotationError,
     RotationPlan,
@@ -40,6 +41,9 @@ class SrrsHeld:
     grasp: SrrsGrasp
     mass_kg: float
     check: StagedCheck
+    #: Goal Current of the holding goals (None: the grasp's); a rotated object is held in
+    #: the position loop, whose torque may exceed the grasp's
+    current_a: float | None = None
 
 
 def grasp_check(model: SrrsModel, grasp: SrrsGrasp, current_a: float, mass_kg: float,
@@ -72,8 +76,11 @@ class RotationTask:
     axis: np.ndarray
     total_rad: float
     segments: tuple[float, ...]
-    paths: tuple[np.ndarray, ...]       # per cycle: (k+1, 3) θ1 steps
+    paths: tuple[np.ndarray, ...]       # per cycle: (k+1, 3) θ1 steps (predicted, compliant)
     grasp_theta: np.ndarray             # θ1 at grasp the later cycles were planned from
+    #: per cycle: (k+1, 3) goal increments from the cycle's start goals (the compliant
+    #: grasp's statics); empty: the rigid IK's paths are the goals (no compliance known)
+    goals: tuple[np.ndarray, ...] = ()
 
     @property
     def cycles(self) -> int:
@@ -92,53 +99,106 @@ def check_path(model: SrrsModel, hand: HandSpec, plan: RotationPlan, current_a: 
             raise LimitError(f"step {k} of {len(plan.theta1_rad) - 1}: {exc}") from None
 
 
+def compliant_goals(model: SrrsModel, hand: HandSpec, params: SrrsParams, grasp: SrrsGrasp,
+                    rotvec: np.ndarray, start: np.ndarray, steps: int, current_a: float,
+                    mass_kg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Motor-angle increments (steps+1, 3) that turn the held object by ``rotvec`` (hand
+    frame, rad) from orientation ``start``, and the motor angles (steps+1, 3).
+
+    The compliant grasp's statics (:meth:`SrrsModel.response`): increments ``A⁻¹ r`` on
+    a straight line, which the supervisor makes the fingers follow. Refused
+    (RotationError) where the grasp cannot transmit it: the contact forces — the seed's
+    eq. 2 forces at the grasp current plus the predicted increments — must keep every
+    normal force at least ``min_rotate_normal_n`` and inside its friction cone, and no
+    servo may need more than ``rotate_current_a``. The angles go through ``hand.check``
+    (LimitError)."""
+    resp = model.response(grasp, start)
+    assert resp is not None
+    end = resp.goals_for(rotvec)
+    steps_dth = np.linspace(0.0, 1.0, steps + 1)[:, None] * end
+    theta = grasp.motor_angles(start, grasp.theta1_grasp_rad) + steps_dth
+    base = model.friction_cone(grasp, current_a, mass_kg).forces_n @ start.T
+    tips = np.asarray(grasp.contacts_mm) @ start.T
+    arms = np.cross(model.design.u, tips)          # R1 moment arms (u × P), mm
+    for k, d in enumerate(steps_dth):
+        df = resp.force_change(d)
+        fn, margin = cone_margins(base + df, resp.normals, model.mu)
+        if not (np.all(fn >= params.min_rotate_normal_n) and np.all(margin >= 0.0)):
+            raise RotationError(f"the grasp cannot transmit it: at step {k} of {steps} the "
+                                f"contact normal forces would be {np.round(fn, 2).tolist()} N, "
+                                f"friction margins {np.round(margin, 2).tolist()} N")
+        # motor torque change: the moment about u of the force the object gets, N·m
+        amps = current_a + np.einsum("ik,ik->i", arms, df) / 1e3 / model.torque_per_amp_nm
+        if float(np.max(np.abs(amps))) > params.rotate_current_a:
+            raise RotationError(f"at step {k} of {steps} a servo would need "
+                                f"{float(np.max(np.abs(amps))):.2f} A, above rotate_current_a "
+                                f"{params.rotate_current_a:g} A")
+        try:
+            hand.check({f: Setpoint(position=float(p), effort=params.rotate_current_a)
+                        for f, p in zip(FINGERS, model.positions(theta[k]), strict=True)})
+        except LimitError as exc:
+            raise LimitError(f"step {k} of {steps}: {exc}") from None
+    return steps_dth, theta
+
+
 def fit_cycle(model: SrrsModel, hand: HandSpec, params: SrrsParams, grasp: SrrsGrasp,
               axis: np.ndarray, sign: float, angle: float, start: np.ndarray,
-              theta_ref: np.ndarray, current_a: float, exact: bool = False
-              ) -> tuple[float, np.ndarray]:
-    """The largest rotation ≤ ``angle`` (by halving) whose IK path stays in the limits."""
+              theta_ref: np.ndarray, current_a: float, exact: bool = False,
+              mass_kg: float | None = None) -> tuple[float, np.ndarray, np.ndarray | None]:
+    """The largest rotation ≤ ``angle`` (by halving) whose IK path stays in the limits
+    (and, with the grasp's compliance known, that the grasp can transmit): the angle, the
+    θ1 path and the goal increments (None: rigid IK)."""
     why = ""
+    mass = model.object_mass_kg if mass_kg is None else mass_kg
     for _ in range(1 if exact else MAX_HALVINGS + 1):
         try:
             plan = plan_rotation(grasp, rotation_matrix(axis, sign * angle) @ start, start,
                                  theta_ref, params.rotation_step_rad, model.max_type2_condition)
             check_path(model, hand, plan, current_a)
-            return angle, np.asarray(plan.theta1_rad)
+            if model.compliance is None:
+                return angle, np.asarray(plan.theta1_rad), None
+            goals, theta = compliant_goals(model, hand, params, grasp, sign * angle * axis,
+                                           start, len(plan.theta1_rad) - 1, current_a, mass)
+            return angle, theta, goals
         except (UnreachableError, RotationError, LimitError) as exc:
             why = str(exc)
         angle *= 0.5
     raise RequestError("rotate", "angle_deg", f"no rotation about {axis.round(3).tolist()} "
-                       f"fits the joint limits from this grasp: {why}")
+                       f"fits the joint limits and the grasp from this grasp: {why}")
 
 
 def plan_task(model: SrrsModel, hand: HandSpec, params: SrrsParams, grasp: SrrsGrasp,
               axis: np.ndarray, total_rad: float, cycle_max_rad: float,
-              orientation: np.ndarray, theta_now: np.ndarray, current_a: float
-              ) -> RotationTask:
+              orientation: np.ndarray, theta_now: np.ndarray, current_a: float,
+              mass_kg: float | None = None) -> RotationTask:
     """Cycles and IK paths for ``total_rad`` about unit ``axis`` (RequestError if not)."""
     sign = math.copysign(1.0, total_rad)
-    first, path0 = fit_cycle(model, hand, params, grasp, axis, sign,
-                             min(cycle_max_rad, abs(total_rad)), orientation, theta_now,
-                             current_a)
-    segments, paths = [sign * first], [path0]
+    first, path0, goals0 = fit_cycle(model, hand, params, grasp, axis, sign,
+                                     min(cycle_max_rad, abs(total_rad)), orientation,
+                                     theta_now, current_a, mass_kg=mass_kg)
+    segments, paths, goals = [sign * first], [path0], [goals0]
     rest = abs(total_rad) - first
     if rest > 1e-9:
         ref = np.asarray(grasp.theta1_grasp_rad, dtype=float)
-        full, path_full = fit_cycle(model, hand, params, grasp, axis, sign,
-                                    min(cycle_max_rad, rest), np.eye(3), ref, current_a)
+        full, path_full, goals_full = fit_cycle(model, hand, params, grasp, axis, sign,
+                                                min(cycle_max_rad, rest), np.eye(3), ref,
+                                                current_a, mass_kg=mass_kg)
         n = math.ceil(rest / full - 1e-9)
         if 1 + n > params.max_cycles:
             raise RequestError("rotate", "angle_deg", f"needs {1 + n} grasp cycles of at most "
                                f"{math.degrees(full):.1f}°, more than max_cycles "
                                f"{params.max_cycles}")
         last = rest - (n - 1) * full
-        path_last = path_full if abs(last - full) < 1e-9 else fit_cycle(
-            model, hand, params, grasp, axis, sign, last, np.eye(3), ref, current_a,
-            exact=True)[1]
+        path_last, goals_last = (path_full, goals_full) if abs(last - full) < 1e-9 else \
+            fit_cycle(model, hand, params, grasp, axis, sign, last, np.eye(3), ref, current_a,
+                      exact=True, mass_kg=mass_kg)[1:]
         segments += [sign * full] * (n - 1) + [sign * last]
         paths += [path_full] * (n - 1) + [path_last]
+        goals += [goals_full] * (n - 1) + [goals_last]
+    compliant = tuple(g for g in goals if g is not None)
     return RotationTask(axis, total_rad, tuple(segments), tuple(paths),
-                        np.asarray(grasp.theta1_grasp_rad, dtype=float).copy())
+                        np.asarray(grasp.theta1_grasp_rad, dtype=float).copy(),
+                        compliant if len(compliant) == len(goals) else ())
 
 
 class SegmentEnd:
@@ -171,3 +231,14 @@ class SegmentEnd:
         travel = np.abs(path[-1] - path[0])
         return bool(np.all((gap <= p.reach_tolerance_rad)
                            | (gap <= p.rotate_lag_fraction * travel)))
+
+    def tracked(self, t_s: float, error: np.ndarray, at_last_step: bool,
+                params: SrrsParams) -> bool:
+        """A compliant cycle's end: the last step is commanded and every finger has been
+        within ``track_tolerance_rad`` of its planned angle for ``rotate_settle_s``."""
+        if not at_last_step or float(np.max(np.abs(error))) > params.track_tolerance_rad:
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = t_s
+        return t_s - self.since >= params.rotate_settle_s
