@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import tomlkit
 
 from handctl.daemon.client import ApiError, DaemonClient
 from handctl.daemon.telemetry import read_recording
@@ -53,6 +54,28 @@ LOSSY = {"ruth": "dxl.drop=0.01,dxl.corrupt=0.001,dxl.seed=7",
          "srrs": "dxl.drop=0.01,dxl.corrupt=0.001,dxl.seed=7",
          "heidari": "maestro.drop=0.01,maestro.corrupt=0.001,maestro.seed=7",
          "tum": None}
+
+
+#: the reply window's host latency the daemon gets against the *simulated* hand, ms, where
+#: the profile's (2 ms: a USB adapter's latency timer) is too tight: the simulator is a
+#: process on the same loaded 2 cores, and a reply that waits 10-40 ms for it to be
+#: scheduled timed out, aged the data past the supervisor's 0.25 s safe threshold and
+#: failed these tests by the load (enable refused, "hold not done", the safe state). The
+#: profile itself stays as it is (it describes the real hand); on hardware it is used.
+SIM_HOST_LATENCY_MS = {"srrs": 20.0}
+
+
+def simulator_profile(profile: str, tmp: Path) -> str | Path:
+    """The profile the daemon gets against the simulator: a copy with the bus's
+    ``host_latency_ms`` of :data:`SIM_HOST_LATENCY_MS`, or the profile itself."""
+    latency = SIM_HOST_LATENCY_MS.get(profile)
+    if latency is None:
+        return profile
+    doc = tomlkit.parse(resolve_profile(profile).read_text(encoding="utf-8"))
+    doc["bus"][KIND[profile][1]]["host_latency_ms"] = latency  # type: ignore[index]
+    out = tmp / f"{profile}-sim.toml"
+    out.write_text(tomlkit.dumps(doc), encoding="utf-8")
+    return out
 
 
 @dataclass
@@ -175,17 +198,19 @@ def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = 
     """Start the simulated hand (unless its bus is real) and the daemon, active."""
     kind, bus = KIND[profile]
     sim = None
+    tmp.mkdir(parents=True, exist_ok=True)
+    daemon_profile: str | Path = profile
     if hil_target.is_real(kind):
         endpoints: dict[str, str] = {bus: str(hil_target.real(kind))}
     else:
         sim = SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0)
         endpoints = sim.endpoints.buses
-    tmp.mkdir(parents=True, exist_ok=True)
+        daemon_profile = simulator_profile(profile, tmp)
     record = tmp / f"{profile}-rec"
     try:
         for attempt in range(3):
             try:
-                daemon = DaemonProcess.start(profile, endpoints,
+                daemon = DaemonProcess.start(daemon_profile, endpoints,
                                              socket=tmp / f"{profile}.sock", record_dir=record,
                                              extra_args=("--flush", "0.2", *daemon_args),
                                              ready_timeout_s=90.0)

@@ -46,6 +46,7 @@ from handctl.supervisor.srrs_plan import (
     grasp_check,
     plan_task,
 )
+from handctl.supervisor.srrs_track import CycleTracker
 
 
 class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
@@ -82,13 +83,8 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         self.segment_end = SegmentEnd()
         self.rotated_rad = 0.0
         self.orientation = np.eye(3)
-        #: a compliant rotation cycle: the goals' lead over the fingers at its start (the
-        #: holding torque, bumpless), the fingers' angles then, the tracking integral (rad)
-        self.lead0 = np.zeros(3)
-        self.theta0 = np.zeros(3)
-        self.bias = np.zeros(3)
-        self.track_t = 0.0
-        self._track_error = np.zeros(3)
+        #: a compliant rotation cycle's finger tracking (srrs_track)
+        self.tracker = CycleTracker()
 
     # -- requests -----------------------------------------------------------------------------
     def plan_grasp(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
@@ -294,10 +290,11 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         path = t.paths[self.cycle_index]
         here = self.model.theta(held.contact_rad)
         self.offset_rad = here - path[0]
-        self.theta0 = self.model.theta(self._positions())
-        self.lead0 = self.model.theta(self._bumpless_goals()) - self.theta0
-        self.bias = np.zeros(3)
-        self.track_t = self.t_s
+        if self.model.compliance is not None:
+            cur = np.array([self.value(f, "effort") for f in FINGERS])
+            self.tracker.start(self.t_s, self.model.theta(self._positions()),
+                               np.where(np.isfinite(cur), cur, self.current_a),
+                               self._amps_per_rad())
         if self.cycle_index > 0 and float(np.max(np.abs(self.offset_rad))) > \
                 self.params.regrasp_tolerance_rad:
             self.outcome = (f"rotation stopped after {self.cycle_index} of {t.cycles} cycles "
@@ -339,8 +336,12 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         at_end = self.segment_end.done(self.t_s, path, here,
                                        self.step_index == len(path) - 1, p)
         if t.goals:
-            goal = self._track(t.goals[self.cycle_index], here)
-            at_end = self.segment_end.tracked(self.t_s, self._track_error,
+            lo = np.array([self.joint[f].lower for f in FINGERS])
+            hi = np.array([self.joint[f].upper for f in FINGERS])
+            goal = np.clip(self.model.positions(self.tracker.goals(
+                self.t_s, t.goals[self.cycle_index][self.step_index], here,
+                self._amps_per_rad(), p)), lo, hi)
+            at_end = self.segment_end.tracked(self.t_s, self.tracker.error,
                                               self.step_index == len(path) - 1, p)
         else:
             # the goal presses only rotate_squeeze_rad beyond the IK contact: position
@@ -357,40 +358,11 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             self.held.current_a = max(self.current_a, p.rotate_current_a)
         return self._fingers(goal, max(self.current_a, p.rotate_current_a))
 
-    def _track(self, increments: np.ndarray, here: np.ndarray) -> np.ndarray:
-        """Goals that make the fingers follow the compliant plan's motor angles (from the
-        cycle's start): the plan's angle, the start's lead (the holding torque) and an
-        integral of the tracking error (the servos' P-only loop leaves one under load),
-        bounded by what ``rotate_current_a`` can use."""
-        p = self.params
+    def _amps_per_rad(self) -> float:
+        """The servos' position gain, A/rad (from the profile's grasp compliance)."""
         comp = self.model.compliance
         assert comp is not None
-        target = self.theta0 + increments[self.step_index]
-        err = np.where(np.isfinite(here), target - here, 0.0)
-        dt = min(max(self.t_s - self.track_t, 0.0), 0.05)
-        self.track_t = self.t_s
-        amps_per_rad = comp.servo_nm_per_rad / self.model.torque_per_amp_nm
-        room = p.rotate_current_a / amps_per_rad
-        self.bias = np.clip(self.bias + p.rotate_track_gain_per_s * err * dt, -room, room)
-        self._track_error = err
-        hi = np.array([self.joint[f].upper for f in FINGERS])
-        lo = np.array([self.joint[f].lower for f in FINGERS])
-        return np.asarray(np.clip(self.model.positions(target + self.lead0 + self.bias),
-                                  lo, hi))
-
-    def _bumpless_goals(self) -> np.ndarray:
-        """Goals in the position loop's linear range that ask for the torque the fingers
-        press with now (measured position + present current / position gain), so the
-        rotation starts without a jolt; the holding goals saturate the Goal Current."""
-        comp = self.model.compliance
-        pos = self._positions()
-        if comp is None:
-            return pos
-        amps_per_rad = comp.servo_nm_per_rad / self.model.torque_per_amp_nm
-        cur = np.array([self.value(f, "effort") for f in FINGERS])
-        lead = np.where(np.isfinite(cur), cur, self.current_a) / amps_per_rad
-        hi = np.array([self.joint[f].upper for f in FINGERS])
-        return np.asarray(np.minimum(pos + lead, hi))
+        return comp.servo_nm_per_rad / self.model.torque_per_amp_nm
 
     def _squeeze_goal(self, contact: np.ndarray, squeeze_rad: float | None = None
                       ) -> np.ndarray:
