@@ -153,7 +153,8 @@ def bench_hand(name: str, repeat: int, steps: int) -> dict[str, Any]:
         x, y, phi = sup.model.pose(stream.pos[0], stream.pos[1])
         sup.request("move_to", {"pose": [x + 5.0, y + 5.0, math.degrees(phi) + 5.0]})
     elif name == "srrs":
-        sup.request("rotate", {"axis": [0.0, 0.0, 1.0], "angle_deg": 45.0})
+        # about x: about +z a grasp carries only ~2° (docs/hand_sequences.md)
+        sup.request("rotate", {"axis": [1.0, 0.0, 0.0], "angle_deg": 45.0})
     elif name == "tum":
         sup.request("move_to", {"offset_mm": [0.0, 0.0, 2.0]})
     if name != "heidari":

@@ -120,6 +120,22 @@ class ProfileRig:
     def call(self, method: str, params: dict[str, Any] | None = None) -> Any:
         return self.api.call(method, params or {})
 
+    def request(self, method: str, params: dict[str, Any] | None = None,
+                patience_s: float = 15.0) -> Any:
+        """A sequence request as a user's program sends it: refused while the hand is in
+        a transient hold or its safe state for a monitored condition ("hand is in
+        fault_hold: finger1: data 0.19 s old ..." — a read that missed its deadline on
+        the loaded machine), it is sent again once that has cleared, for ``patience_s``.
+        Any other refusal, or one that outlasts the patience, is raised."""
+        end = time.monotonic() + patience_s
+        while True:
+            try:
+                return self.call(method, params)
+            except ApiError as exc:
+                if "hand is in " not in str(exc) or time.monotonic() > end:
+                    raise
+            time.sleep(0.2)
+
     def status(self, *sections: str) -> dict[str, Any]:
         out: dict[str, Any] = self.call("status", {"sections": list(sections)} if sections
                                         else {})
@@ -246,7 +262,7 @@ def grasp(rig: ProfileRig, timeout_s: float = 40.0) -> None:
         # an accepted request is dropped if the hand is in a (transient) hold when it
         # would apply (supervisor/shared.py: "grasp dropped: the hand moved on"); a user's
         # program sees the hand still idle and asks again
-        rig.call("grasp", {})
+        rig.request("grasp", {})
         with contextlib.suppress(AssertionError):
             rig.wait(lambda: rig.state() != "idle", 3.0, "the grasp starting")
             break
@@ -254,7 +270,7 @@ def grasp(rig: ProfileRig, timeout_s: float = 40.0) -> None:
 
 
 def release(rig: ProfileRig, timeout_s: float = 30.0) -> None:
-    rig.call("release", {})
+    rig.request("release", {})
     rig.wait_state("idle", timeout_s, leave_first="holding")
 
 

@@ -79,7 +79,7 @@ def _ready(rig: ProfileRig) -> None:
         rig.call("activate", {})
     state = rig.state()
     if state in ("safe", "stopped", "holding", "fault_hold"):
-        rig.call("release", {})
+        rig.request("release", {})
     rig.wait(lambda: rig.state() == "idle", 30.0, "idle again")
     if rig.object_gone():   # the opening let it fall
         rig.restart()
@@ -118,7 +118,7 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
         rig.wait(lambda: rig.truth()["object"]["phase"] == "released", 10.0,
                  "the operator letting go")
         r0 = np.array(rig.truth()["object"]["rotation"])
-        reply = rig.call("rotate", {"axis": [1, 0, 0], "angle_deg": 10.0})
+        reply = rig.request("rotate", {"axis": [1, 0, 0], "angle_deg": 10.0})
         assert reply["cycles"] == 1
         rig.wait_state("holding", 30.0, leave_first="holding")
         time.sleep(0.5)
@@ -127,7 +127,7 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
         turned = np.array(t["object"]["rotation"]) @ r0.T
         cmd = Rotation.from_rotvec([math.radians(10.0), 0.0, 0.0]).as_matrix()
         error = math.degrees(np.linalg.norm(Rotation.from_matrix(turned @ cmd.T).as_rotvec()))
-        assert error < 6.0, error
+        assert error < 3.0, error
     elif p == "tum":
         x0 = np.array(held["object"]["position_m"])
         rig.call("move_to", {"offset_mm": [0.0, 0.0, 2.0]})

@@ -129,7 +129,10 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         return apply, {"cycles": task.cycles,
                        "cycle_deg": [math.degrees(s) for s in segments],
                        "steps": [len(p) - 1 for p in paths],
-                       "open_loop": "rotation by inverse kinematics, not measured"}
+                       "open_loop": ("motor angles of the compliant grasp's statics, tracked; "
+                                     "the object's pose is not measured"
+                                     if task.goals else
+                                     "rotation by inverse kinematics, not measured")}
 
     # -- setpoints ---------------------------------------------------------------------------
     def _fingers(self, goals: np.ndarray, current_a: float) -> dict[str, Setpoint]:
