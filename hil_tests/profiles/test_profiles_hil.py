@@ -241,7 +241,7 @@ def test_kill_9_mid_recording_leaves_a_readable_file(rig: ProfileRig) -> None:
     0.2 s plus the recorder's queue is lost)."""
     _ready(rig)
     path = rig.recording()
-    rig.call("grasp", {})
+    rig.request("grasp", {})
     time.sleep(1.5)
     t_kill = rig.status("state")["state"]["t_s"]
     assert rig.daemon.stop(9, timeout_s=10.0) == -9

@@ -17,10 +17,16 @@ Rotating (``rotate``): the request plans at once — in the caller's thread,
 never in a control cycle — the open-loop IK paths (``plan_rotation``, equal
 geodesic steps, branch-continuous roots, Type-2 condition bounded), splits
 the angle into cycles of at most ``max_cycle_deg`` that stay within the
-joint limits, and refuses the request if any step leaves them. Between
-cycles the hand releases, re-opens and re-grasps; the later cycles' plans
-assume the re-grasp lands at the same motor angles, and a re-grasp further
-off than ``regrasp_tolerance_rad`` ends the rotation with a report.
+joint limits, and refuses the request if any step leaves them. With the
+grasp's stiffnesses in the profile (``SrrsModel.compliance``) a cycle's motor
+angles come from the compliant grasp's statics instead (R2 springs, pads: about
+the palm normal the rigid IK reaches a third of the command), a cycle is halved
+until the grasp can transmit it (``srrs_plan.compliant_goals``), and the fingers
+are made to follow those angles (``srrs_track``). Between cycles the hand
+releases, re-opens and re-grasps (something, the bulb's socket, must hold the
+object meanwhile); the later cycles' plans assume the re-grasp lands at the same
+motor angles, and a re-grasp further off than ``regrasp_tolerance_rad`` ends the
+rotation with a report.
 """
 
 from __future__ import annotations
@@ -126,7 +132,10 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             self.task, self.cycle_index, self.rotated_rad = task, 0, 0.0
             self.fire("rotate", {"axis": axis.tolist(), "angle_deg": math.degrees(total),
                                  "cycles": task.cycles}, "rotate requested")
-        return apply, {"cycles": task.cycles,
+        regrasp = ({"regrasps": f"the hand opens {task.cycles - 1} time(s) between cycles: "
+                               "the object must be held meanwhile (a socket)"}
+                   if task.cycles > 1 else {})
+        return apply, {"cycles": task.cycles, **regrasp,
                        "cycle_deg": [math.degrees(s) for s in segments],
                        "steps": [len(p) - 1 for p in paths],
                        "open_loop": ("motor angles of the compliant grasp's statics, tracked; "

@@ -110,35 +110,35 @@ def compliant_goals(model: SrrsModel, hand: HandSpec, params: SrrsParams, grasp:
     (RotationError) where the grasp cannot transmit it: the contact forces — the seed's
     eq. 2 forces at the grasp current plus the predicted increments — must keep every
     normal force at least ``min_rotate_normal_n`` and inside its friction cone, and no
-    servo may need more than ``rotate_current_a``. The angles go through ``hand.check``
-    (LimitError)."""
+    servo may need more than ``rotate_current_a``; the angles go through ``hand.check``
+    (LimitError). Only the path's end is checked: along the straight line the forces,
+    currents and angles change linearly from the start's (which hold), so normal force,
+    current and angle are extreme at an end, and the friction margin μ f_n − |f_t|, a
+    concave function of the step, is smallest at one."""
     resp = model.response(grasp, start)
     assert resp is not None
     end = resp.goals_for(rotvec)
-    steps_dth = np.linspace(0.0, 1.0, steps + 1)[:, None] * end
-    theta = grasp.motor_angles(start, grasp.theta1_grasp_rad) + steps_dth
+    df = resp.force_change(end)
     base = model.friction_cone(grasp, current_a, mass_kg).forces_n @ start.T
-    tips = np.asarray(grasp.contacts_mm) @ start.T
-    arms = np.cross(model.design.u, tips)          # R1 moment arms (u × P), mm
-    for k, d in enumerate(steps_dth):
-        df = resp.force_change(d)
-        fn, margin = cone_margins(base + df, resp.normals, model.mu)
-        if not (np.all(fn >= params.min_rotate_normal_n) and np.all(margin >= 0.0)):
-            raise RotationError(f"the grasp cannot transmit it: at step {k} of {steps} the "
-                                f"contact normal forces would be {np.round(fn, 2).tolist()} N, "
-                                f"friction margins {np.round(margin, 2).tolist()} N")
-        # motor torque change: the moment about u of the force the object gets, N·m
-        amps = current_a + np.einsum("ik,ik->i", arms, df) / 1e3 / model.torque_per_amp_nm
-        if float(np.max(np.abs(amps))) > params.rotate_current_a:
-            raise RotationError(f"at step {k} of {steps} a servo would need "
-                                f"{float(np.max(np.abs(amps))):.2f} A, above rotate_current_a "
-                                f"{params.rotate_current_a:g} A")
-        try:
-            hand.check({f: Setpoint(position=float(p), effort=params.rotate_current_a)
-                        for f, p in zip(FINGERS, model.positions(theta[k]), strict=True)})
-        except LimitError as exc:
-            raise LimitError(f"step {k} of {steps}: {exc}") from None
-    return steps_dth, theta
+    fn, margin = cone_margins(base + df, resp.normals, model.mu)
+    if not (np.all(fn >= params.min_rotate_normal_n) and np.all(margin >= 0.0)):
+        raise RotationError(f"the grasp cannot transmit it: at its end the contact normal "
+                            f"forces would be {np.round(fn, 2).tolist()} N, friction "
+                            f"margins {np.round(margin, 2).tolist()} N")
+    # motor torque change: the moment about u of the force the object gets, N·m
+    arms = np.cross(model.design.u, np.asarray(grasp.contacts_mm) @ start.T)
+    amps = current_a + np.einsum("ik,ik->i", arms, df) / 1e3 / model.torque_per_amp_nm
+    if float(np.max(np.abs(amps))) > params.rotate_current_a:
+        raise RotationError(f"at its end a servo would need {float(np.max(np.abs(amps))):.2f}"
+                            f" A, above rotate_current_a {params.rotate_current_a:g} A")
+    first = grasp.motor_angles(start, grasp.theta1_grasp_rad)
+    try:
+        hand.check({f: Setpoint(position=float(p), effort=params.rotate_current_a)
+                    for f, p in zip(FINGERS, model.positions(first + end), strict=True)})
+    except LimitError as exc:
+        raise LimitError(f"the rotation's end: {exc}") from None
+    increments = np.linspace(0.0, 1.0, steps + 1)[:, None] * end
+    return increments, first + increments
 
 
 def fit_cycle(model: SrrsModel, hand: HandSpec, params: SrrsParams, grasp: SrrsGrasp,
@@ -152,6 +152,9 @@ def fit_cycle(model: SrrsModel, hand: HandSpec, params: SrrsParams, grasp: SrrsG
     mass = model.object_mass_kg if mass_kg is None else mass_kg
     for _ in range(1 if exact else MAX_HALVINGS + 1):
         try:
+            if model.compliance is not None:  # cheap (one linear solve): first
+                compliant_goals(model, hand, params, grasp, sign * angle * axis, start, 1,
+                                current_a, mass)
             plan = plan_rotation(grasp, rotation_matrix(axis, sign * angle) @ start, start,
                                  theta_ref, params.rotation_step_rad, model.max_type2_condition)
             check_path(model, hand, plan, current_a)
