@@ -125,14 +125,17 @@ class ProfileRig:
         """A sequence request as a user's program sends it: refused while the hand is in
         a transient hold or its safe state for a monitored condition ("hand is in
         fault_hold: finger1: data 0.19 s old ..." — a read that missed its deadline on
-        the loaded machine), it is sent again once that has cleared, for ``patience_s``.
+        the loaded machine — or "the hand is busy (fault_hold)"), it is sent again once
+        that has cleared, for ``patience_s``.
         Any other refusal, or one that outlasts the patience, is raised."""
         end = time.monotonic() + patience_s
         while True:
             try:
                 return self.call(method, params)
             except ApiError as exc:
-                if "hand is in " not in str(exc) or time.monotonic() > end:
+                text = str(exc)
+                transient = "hand is in " in text or "busy (fault_hold)" in text
+                if not transient or time.monotonic() > end:
                     raise
             time.sleep(0.2)
 
