@@ -397,6 +397,9 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         if ok and t is not None:
             self.outcome = (f"rotated {math.degrees(self.rotated_rad):.1f}° in {t.cycles} "
                             "cycle(s), open loop (commanded, not measured)")
+            if self.segment_end.short_rad > 0.0:
+                self.outcome += (f"; the fingers ended {self.segment_end.short_rad:.3f} rad "
+                                 "from the planned angles")
             self.task = None
         return ok, {"rotated_deg": math.degrees(self.rotated_rad)}
 

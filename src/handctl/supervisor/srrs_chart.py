@@ -59,6 +59,8 @@ class SrrsParams:
     rotate_track_gain_per_s: float = 8.0
     #: ... and a compliant cycle has ended once they are this close, rad
     track_tolerance_rad: float = 0.004
+    #: ... or, this long after its last step, within ``reach_tolerance_rad`` (reported)
+    track_patience_s: float = 1.0
     #: a rotation step is planned only where every contact is predicted to press at least
     #: this hard (the compliant grasp's statics, :func:`.srrs_plan.compliant_goals`), N
     min_rotate_normal_n: float = 1.0

@@ -215,9 +215,14 @@ class SegmentEnd:
         #: since when the fingers have been still after the last step, s (None: not yet)
         self.since: float | None = None
         self.ref = np.zeros(3)
+        #: a tracked cycle: when its last step was commanded, and how far the fingers
+        #: were from the plan when it ended, rad
+        self.last_step: float | None = None
+        self.short_rad = 0.0
 
     def reset(self) -> None:
-        self.since = None
+        self.since = self.last_step = None
+        self.short_rad = 0.0
 
     def done(self, t_s: float, path: np.ndarray, here: np.ndarray, at_last_step: bool,
              params: SrrsParams) -> bool:
@@ -238,10 +243,26 @@ class SegmentEnd:
     def tracked(self, t_s: float, error: np.ndarray, at_last_step: bool,
                 params: SrrsParams) -> bool:
         """A compliant cycle's end: the last step is commanded and every finger has been
-        within ``track_tolerance_rad`` of its planned angle for ``rotate_settle_s``."""
-        if not at_last_step or float(np.max(np.abs(error))) > params.track_tolerance_rad:
-            self.since = None
+        within ``track_tolerance_rad`` of its planned angle for ``rotate_settle_s`` — or,
+        ``track_patience_s`` after the last step, within ``reach_tolerance_rad`` (a late,
+        loaded loop or a finger at its current limit: :attr:`short_rad` says by how much,
+        for the report)."""
+        worst = float(np.max(np.abs(error)))
+        if not at_last_step:
+            self.since = self.last_step = None
             return False
-        if self.since is None:
-            self.since = t_s
-        return t_s - self.since >= params.rotate_settle_s
+        if self.last_step is None:
+            self.last_step = t_s
+        if worst <= params.track_tolerance_rad:
+            if self.since is None:
+                self.since = t_s
+            if t_s - self.since >= params.rotate_settle_s:
+                self.short_rad = 0.0
+                return True
+        else:
+            self.since = None
+        if t_s - self.last_step >= params.track_patience_s and \
+                worst <= params.reach_tolerance_rad:
+            self.short_rad = worst
+            return True
+        return False
