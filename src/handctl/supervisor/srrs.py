@@ -17,10 +17,16 @@ Rotating (``rotate``): the request plans at once — in the caller's thread,
 never in a control cycle — the open-loop IK paths (``plan_rotation``, equal
 geodesic steps, branch-continuous roots, Type-2 condition bounded), splits
 the angle into cycles of at most ``max_cycle_deg`` that stay within the
-joint limits, and refuses the request if any step leaves them. Between
-cycles the hand releases, re-opens and re-grasps; the later cycles' plans
-assume the re-grasp lands at the same motor angles, and a re-grasp further
-off than ``regrasp_tolerance_rad`` ends the rotation with a report.
+joint limits, and refuses the request if any step leaves them. With the
+grasp's stiffnesses in the profile (``SrrsModel.compliance``) a cycle's motor
+angles come from the compliant grasp's statics instead (R2 springs, pads: about
+the palm normal the rigid IK reaches a third of the command), a cycle is halved
+until the grasp can transmit it (``srrs_plan.compliant_goals``), and the fingers
+are made to follow those angles (``srrs_track``). Between cycles the hand
+releases, re-opens and re-grasps (something, the bulb's socket, must hold the
+object meanwhile); the later cycles' plans assume the re-grasp lands at the same
+motor angles, and a re-grasp further off than ``regrasp_tolerance_rad`` ends the
+rotation with a report.
 """
 
 from __future__ import annotations
@@ -46,6 +52,7 @@ from handctl.supervisor.srrs_plan import (
     grasp_check,
     plan_task,
 )
+from handctl.supervisor.srrs_track import CycleTracker
 
 
 class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
@@ -82,6 +89,8 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         self.segment_end = SegmentEnd()
         self.rotated_rad = 0.0
         self.orientation = np.eye(3)
+        #: a compliant rotation cycle's finger tracking (srrs_track)
+        self.tracker = CycleTracker()
 
     # -- requests -----------------------------------------------------------------------------
     def plan_grasp(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
@@ -112,7 +121,8 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         cycle_max = math.radians(values.get("max_cycle_deg", self.params.max_cycle_deg))
         theta_now = self.model.theta([self.value(f, "position") for f in FINGERS])
         task = plan_task(self.model, self.hand, self.params, self.held.grasp, axis, total,
-                         cycle_max, self.orientation.copy(), theta_now, self.current_a)
+                         cycle_max, self.orientation.copy(), theta_now, self.current_a,
+                         self.held.mass_kg)
         segments, paths = task.segments, task.paths
 
         def apply() -> None:
@@ -122,10 +132,16 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             self.task, self.cycle_index, self.rotated_rad = task, 0, 0.0
             self.fire("rotate", {"axis": axis.tolist(), "angle_deg": math.degrees(total),
                                  "cycles": task.cycles}, "rotate requested")
-        return apply, {"cycles": task.cycles,
+        regrasp = ({"regrasps": f"the hand opens {task.cycles - 1} time(s) between cycles: "
+                               "the object must be held meanwhile (a socket)"}
+                   if task.cycles > 1 else {})
+        return apply, {"cycles": task.cycles, **regrasp,
                        "cycle_deg": [math.degrees(s) for s in segments],
                        "steps": [len(p) - 1 for p in paths],
-                       "open_loop": "rotation by inverse kinematics, not measured"}
+                       "open_loop": ("motor angles of the compliant grasp's statics, tracked; "
+                                     "the object's pose is not measured"
+                                     if task.goals else
+                                     "rotation by inverse kinematics, not measured")}
 
     # -- setpoints ---------------------------------------------------------------------------
     def _fingers(self, goals: np.ndarray, current_a: float) -> dict[str, Setpoint]:
@@ -142,7 +158,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
 
     def _squeeze(self) -> dict[str, Setpoint]:
         assert self.held is not None
-        return self._fingers(self.held.goal_rad, self.current_a)
+        return self._fingers(self.held.goal_rad, self.held.current_a or self.current_a)
 
     # -- phases ------------------------------------------------------------------------------
     def enter_idle(self) -> None:
@@ -251,7 +267,14 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
     @guard
     def rotation_pending(self) -> tuple[bool, dict[str, Any]]:
         t = self.task
-        return (t is not None and self.cycle_index < t.cycles), {"cycle": self.cycle_index}
+        settled = self.in_phase_s() >= self.params.regrasp_settle_s
+        return (t is not None and self.cycle_index < t.cycles and settled), {
+            "cycle": self.cycle_index, "settled": settled}
+
+    @guard
+    def no_rotation_pending(self) -> tuple[bool, dict[str, Any]]:
+        t = self.task
+        return (t is None or self.cycle_index >= t.cycles), {"cycle": self.cycle_index}
 
     def enter_holding(self) -> None:
         self.slip_watch.reset()
@@ -279,6 +302,11 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         path = t.paths[self.cycle_index]
         here = self.model.theta(held.contact_rad)
         self.offset_rad = here - path[0]
+        if self.model.compliance is not None:
+            cur = np.array([self.value(f, "effort") for f in FINGERS])
+            self.tracker.start(self.t_s, self.model.theta(self._positions()),
+                               np.where(np.isfinite(cur), cur, self.current_a),
+                               self._amps_per_rad())
         if self.cycle_index > 0 and float(np.max(np.abs(self.offset_rad))) > \
                 self.params.regrasp_tolerance_rad:
             self.outcome = (f"rotation stopped after {self.cycle_index} of {t.cycles} cycles "
@@ -316,12 +344,21 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         while self.step_index < due and float(np.max(np.abs(
                 path[self.step_index + 1] - here))) <= p.max_lead_rad:
             self.step_index += 1
-        # the goal presses only rotate_squeeze_rad beyond the IK contact: position control
-        # (a saturated squeeze would leave the orientation to the torque balance)
         contact = self.model.positions(path[self.step_index])
         at_end = self.segment_end.done(self.t_s, path, here,
                                        self.step_index == len(path) - 1, p)
-        goal = self._squeeze_goal(contact, p.rotate_squeeze_rad)
+        if t.goals:
+            lo = np.array([self.joint[f].lower for f in FINGERS])
+            hi = np.array([self.joint[f].upper for f in FINGERS])
+            goal = np.clip(self.model.positions(self.tracker.goals(
+                self.t_s, t.goals[self.cycle_index][self.step_index], here,
+                self._amps_per_rad(), p)), lo, hi)
+            at_end = self.segment_end.tracked(self.t_s, self.tracker.error,
+                                              self.step_index == len(path) - 1, p)
+        else:
+            # the goal presses only rotate_squeeze_rad beyond the IK contact: position
+            # control (a saturated squeeze would leave the orientation to the torque balance)
+            goal = self._squeeze_goal(contact, p.rotate_squeeze_rad)
         if at_end and self.held is not None:
             self.segment_complete = True
             self.rotated_rad += t.segments[self.cycle_index]
@@ -330,7 +367,14 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             # the rotated object is held where the IK put it (the torque-mode squeeze
             # would let the three equal torques turn it back)
             self.held.goal_rad = goal
+            self.held.current_a = max(self.current_a, p.rotate_current_a)
         return self._fingers(goal, max(self.current_a, p.rotate_current_a))
+
+    def _amps_per_rad(self) -> float:
+        """The servos' position gain, A/rad (from the profile's grasp compliance)."""
+        comp = self.model.compliance
+        assert comp is not None
+        return comp.servo_nm_per_rad / self.model.torque_per_amp_nm
 
     def _squeeze_goal(self, contact: np.ndarray, squeeze_rad: float | None = None
                       ) -> np.ndarray:
@@ -353,6 +397,9 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         if ok and t is not None:
             self.outcome = (f"rotated {math.degrees(self.rotated_rad):.1f}° in {t.cycles} "
                             "cycle(s), open loop (commanded, not measured)")
+            if self.segment_end.short_rad > 0.0:
+                self.outcome += (f"; the fingers ended {self.segment_end.short_rad:.3f} rad "
+                                 "from the planned angles")
             self.task = None
         return ok, {"rotated_deg": math.degrees(self.rotated_rad)}
 
