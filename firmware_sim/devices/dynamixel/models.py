@@ -25,6 +25,12 @@ from .motor import MotorConstants
 
 _DATA = Path(__file__).with_name("motors.toml")
 
+#: optional gear-train friction keys of motors.toml (absent: MotorConstants' defaults,
+#: the simulator's earlier Coulomb-only assumption)
+_FRICTION_KEYS = ("static_friction_ratio", "stribeck_friction_nm", "stribeck_speed_rad_s",
+                  "stribeck_exponent", "load_friction", "load_friction_stribeck",
+                  "viscous_friction_nm_s_per_rad")
+
 #: --model name -> {firmware protocol: model number}
 MODEL_NUMBERS: dict[str, dict[int, int]] = {
     "XM430-W350": {2: 1020, 1: 1020},
@@ -97,6 +103,7 @@ def servo_model(number: int) -> ServoModel:
         gear_ratio=info.gear_ratio,
         nominal_voltage_v=info.rated_voltage_v,
         coulomb_friction_fraction=float(row["coulomb_friction_fraction"]),
+        **{key: float(row[key]) for key in _FRICTION_KEYS if key in row},
         thermal_resistance_k_per_w=float(row["thermal_resistance_k_per_w"]),
         thermal_capacity_j_per_k=float(row["thermal_capacity_j_per_k"]),
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from firmware_sim.devices.dynamixel.models import servo_model
-from firmware_sim.devices.dynamixel.motor import GearMotor
+from firmware_sim.devices.dynamixel.motor import REST_SPEED_RAD_S, GearMotor
 from protocols.dynamixel import ALERT_BIT, read, write
 
 OVERLOAD = 0x20
@@ -35,7 +35,18 @@ def test_motor_constants_reproduce_datasheet():
             blocked.step(1e-3, k.nominal_voltage_v, -2000.0 * max(0.0, angle) - 20.0 * velocity)
         assert blocked.velocity_rad_s == 0.0
         assert math.isclose(blocked.current_a, k.stall_current_a, rel_tol=1e-9)
-        assert math.isclose(blocked.current_a * k.torque_constant_nm_per_a, k.stall_torque_nm)
+        # The datasheet stall torque is the kinetic one: after the load-dependent loss k_l.
+        assert math.isclose(blocked.current_a * k.torque_constant_nm_per_a
+                            * (1 - k.load_friction), k.stall_torque_nm)
+        # The wall takes the motor torque less a friction between the kinetic budget (no
+        # Stribeck excess) and the breakaway one (MX-64: a shaft creeping into the wall
+        # stops where s(w) -> 1, i.e. at the breakaway budget).
+        tau_m = blocked.current_a * k.torque_constant_nm_per_a
+        wall_nm = 2000.0 * blocked.position_rad
+        kinetic = k.friction_torque_nm + k.load_friction * tau_m
+        # (a breakaway slower than REST_SPEED_RAD_S in one tick counts as held)
+        slack = 2 * REST_SPEED_RAD_S * k.inertia_kg_m2 / 1e-3
+        assert tau_m - k.friction_budget_nm(0.0, tau_m) - slack <= wall_nm <= tau_m - kinetic + slack
 
 
 def test_position_step_converges_with_profile(make_bus):
@@ -264,7 +275,7 @@ def test_motor_model_against_datasheet_at_other_voltages():
         model = servo_model(number)
         k = model.motor
         for volts, stall_nm, _, no_load_rpm in model.info.curve:
-            stall = volts / k.resistance_ohm * k.torque_constant_nm_per_a
+            stall = volts / k.resistance_ohm * k.output_torque_per_a  # kinetic stall, after k_l
             free = GearMotor(k)
             for _ in range(2000):
                 free.step(1e-3, volts, 0.0)
