@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import pytest
 from dynamixel_sdk import (
@@ -442,6 +443,21 @@ def test_protocol2_with_echo_still_works_with_the_sdk(sdk: Make) -> None:
 
 
 # ---------------------------------------------------------------- Protocol 1.0, MX-64
+def _held_within(servo: Any) -> float:
+    """Ticks from the goal within which the MX-64 1.0 P loop (KP = P/8 of 1023) comes to rest.
+
+    The gear train's static friction (motors.toml, Rhoban/bam) holds the shaft once
+    the P output's motor torque, less its breakaway loss k_l + k_ls, no longer
+    exceeds the constant breakaway friction: a P-only servo rests within this dead
+    band of its goal (+1: Present Position rounds to a tick).
+    """
+    k = servo.model.motor
+    per_tick_nm = (servo.read_item("P Gain") / 8 / 1023 * k.nominal_voltage_v
+                   / k.resistance_ohm * k.torque_constant_nm_per_a)
+    hold = per_tick_nm * (1 - k.load_friction - k.load_friction_stribeck)
+    return (k.friction_torque_nm + k.static_excess_nm) / hold + 1
+
+
 def test_protocol1_mx64_ping_read_write_sync_write(sdk: Make) -> None:
     s = sdk(model="MX-64", ids=(1, 2), protocol=1)
     one, two = s.sim.servos[1], s.sim.servos[2]
@@ -458,7 +474,7 @@ def test_protocol1_mx64_ping_read_write_sync_write(sdk: Make) -> None:
         value, result, error = read(s.port, 1, address)
         assert (result, error) == (COMM_SUCCESS, 0), name
         assert value == one.read_item(name), name
-    assert abs(one.read_item("Present Position") - 1000) <= 5
+    assert abs(one.read_item("Present Position") - 1000) <= _held_within(one)
 
     group = GroupSyncWrite(s.port, s.ph, 30, 2)
     group.addParam(1, le(2000, 2))
@@ -492,7 +508,7 @@ def test_protocol1_mx64_group_bulk_read(sdk: Make) -> None:
     assert group.rxPacket() == COMM_SUCCESS
     one, two = s.sim.servos[1], s.sim.servos[2]
     assert group.getData(1, 36, 2) == one.read_item("Present Position")
-    assert abs(one.read_item("Present Position") - 700) <= 5
+    assert abs(one.read_item("Present Position") - 700) <= _held_within(one)
     assert group.getData(2, 30, 2) == two.read_item("Goal Position") == 3300
     assert group.getData(2, 32, 2) == two.read_item("Moving Speed")
     assert group.getData(2, 30, 4) == \

@@ -83,9 +83,10 @@ def test_closing_on_the_object_stalls_with_the_goal_current(lockstep) -> None:
     rig.run(0.3, lambda r: angles.append(r.angle(3)))
     assert max(angles) - min(angles) < 0.01
     assert servo.motor.current_a == pytest.approx(GOAL_CURRENT * CURRENT_UNIT_A, rel=0.01)
-    k_t = servo_model(MX64).motor.torque_constant_nm_per_a
-    friction = 1.2 * 0.01 * servo_model(MX64).motor.stall_torque_nm  # breakaway, motors.toml
-    assert abs(k_t * servo.motor.current_a + rig.loads[3]) < friction
+    motor = servo_model(MX64).motor
+    tau_m = motor.torque_constant_nm_per_a * servo.motor.current_a
+    friction = motor.friction_budget_nm(0.0, tau_m)  # breakaway, motors.toml
+    assert abs(tau_m + rig.loads[3]) < friction
     points = {c["point"] for c in world.truth()["contacts"]}
     assert {"P2.tip", "P3.tip", "P4.tip"} <= points
     kinds = [e["kind"] for e in world.truth()["events"]]
