@@ -18,6 +18,13 @@ import pytest
 from handctl.actuator import Sample, Setpoint
 
 SQUEEZE_A = 0.6             # tendon current limit while closing (profile max: 1.5 A)
+# Current bound of the hold. Closing at speed onto the object locks in a tendon tension
+# above k_t·SQUEEZE_A (the MX-64 gear train's static friction keeps the shaft from backing
+# off, motors.toml); held at the stop the shaft backs off until the P loop carries that
+# tension, which at SQUEEZE_A's band (179 units / KPP 6.6 = 27 ticks) ends clipped, i.e.
+# saturated while stalled (Overload after 1 s). A hold bound with headroom leaves the loop
+# unclipped; the current that flows is what the tension asks for.
+HOLD_A = 1.0
 CLOSE_GOAL = math.radians(150.0)   # tendon goal beyond any object (joint 0 = open)
 
 
@@ -32,7 +39,7 @@ def _grasp(rig: Any) -> Sample:
                 and s.position[k] > math.radians(5.0))
 
     sample = rig.settle_until(stalled, timeout_s=3.0)
-    act.command({"tendon": Setpoint(position=float(sample.position[k]), effort=SQUEEZE_A)})
+    act.command({"tendon": Setpoint(position=float(sample.position[k]), effort=HOLD_A)})
     return sample
 
 
@@ -50,7 +57,7 @@ def test_a_scripted_grasp_closes_on_the_default_object_and_holds_it(dxl_hand) ->
     # held at the present position the tendon sits below its limit: no Overload alert
     sample = rig.read()
     assert not sample.faults, sample.faults
-    assert 0.0 < sample.effort[rig.row(sample, "tendon")] < SQUEEZE_A
+    assert 0.0 < sample.effort[rig.row(sample, "tendon")] < HOLD_A
 
 
 @pytest.mark.backdoor("dynamixel")

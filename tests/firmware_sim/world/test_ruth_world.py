@@ -154,11 +154,17 @@ def test_a_fast_palm_move_slips_a_load_that_a_slow_move_keeps(lockstep) -> None:
 def test_opening_the_palm_too_far_drops_the_object(lockstep) -> None:
     """Rotating the motors outwards (towards the T-shape) moves P2 and P4 apart: their
     fingertips are dragged round the object until the tangential force reaches μN (they
-    slip), and a little further they slide off and the object drops."""
+    slip), and a little further they slide off and the object drops.
+
+    Where it drops depends on the tendon's tension, which the MX-64's gear friction
+    (motors.toml, Rhoban/bam) sets: closing at speed onto the object locks in a
+    tension above the motor's own torque (static friction keeps the shaft from
+    backing off; 1.63 N·m against k_t·i = 1.43 N·m here), so the grip holds to a
+    smaller opening (25°) than with Coulomb friction only (40°)."""
     world, rig = _start(lockstep, TALL)
     _close(rig)
     at_limit = []
-    for opening in (80, 70, 60, 50, 45, 40, 35, 30):
+    for opening in (80, 70, 60, 50, 45, 40, 35, 30, 25, 20):
         before = world.truth()["contacts"]
         _palm(rig, 180 - opening, opening, 1.5)
         if world.dropped:
@@ -166,7 +172,7 @@ def test_opening_the_palm_too_far_drops_the_object(lockstep) -> None:
         side = [c for c in world.truth()["contacts"] if c["point"] in ("P2.tip", "P4.tip")]
         at_limit.append(all(c["tangential_n"] >= 0.99 * world.mu * c["normal_n"] for c in side))
     assert world.dropped
-    assert 30 <= opening <= 50
+    assert 20 <= opening <= 50
     assert not at_limit[0]  # the first, small opening is held with margin
     assert at_limit[-1]     # just before the drop the side fingertips were slipping
     assert {c["point"] for c in before} >= {"P2.tip", "P3.tip", "P4.tip"}
