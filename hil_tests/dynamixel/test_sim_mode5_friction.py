@@ -1,4 +1,4 @@
-"""MX-64 in current-based position mode (5), P-only as it ships: the gear train's friction stops the ring.
+"""MX-64 in current-based position mode (5), P-only as shipped: gear friction stops the ring.
 
 Setting of the RUTH tendon servo: MX-64(2.0), Operating Mode 5, Position P Gain 850
 (the factory default), I = D = 0, Goal Current 0.6 A (179 units of 3.36 mA),

@@ -113,12 +113,15 @@ class MotorConstants:
 
     @property
     def torque_constant_nm_per_a(self) -> float:
-        """Motor torque per ampere before the gear losses, k_t = tau_stall / (I_stall (1 - k_l)), N·m/A."""
+        """Motor torque per ampere before the gear losses, N·m/A.
+
+        k_t = tau_stall / (I_stall (1 - k_l)): the datasheet stall is the kinetic one.
+        """
         return self.stall_torque_nm / (self.stall_current_a * (1.0 - self.load_friction))
 
     @property
     def output_torque_per_a(self) -> float:
-        """Output torque per ampere at a kinetic stall, k_t (1 - k_l) = tau_stall / I_stall, N·m/A."""
+        """Output torque per ampere at a kinetic stall, k_t (1 - k_l) = tau_stall / I_stall."""
         return self.torque_constant_nm_per_a * (1.0 - self.load_friction)
 
     @property
@@ -129,7 +132,8 @@ class MotorConstants:
     @property
     def static_excess_nm(self) -> float:
         """Static excess of the constant friction, tau_s = (r_s - 1) tau_c + stribeck, N·m."""
-        return (self.static_friction_ratio - 1.0) * self.friction_torque_nm + self.stribeck_friction_nm
+        return ((self.static_friction_ratio - 1.0) * self.friction_torque_nm
+                + self.stribeck_friction_nm)
 
     def stribeck_weight(self, velocity_rad_s: float) -> float:
         """s(w): 1 at rest, decaying with speed (0 while moving when w_s = 0)."""

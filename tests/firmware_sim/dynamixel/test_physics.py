@@ -46,7 +46,8 @@ def test_motor_constants_reproduce_datasheet():
         kinetic = k.friction_torque_nm + k.load_friction * tau_m
         # (a breakaway slower than REST_SPEED_RAD_S in one tick counts as held)
         slack = 2 * REST_SPEED_RAD_S * k.inertia_kg_m2 / 1e-3
-        assert tau_m - k.friction_budget_nm(0.0, tau_m) - slack <= wall_nm <= tau_m - kinetic + slack
+        breakaway = k.friction_budget_nm(0.0, tau_m)
+        assert tau_m - breakaway - slack <= wall_nm <= tau_m - kinetic + slack
 
 
 def test_position_step_converges_with_profile(make_bus):
