@@ -321,3 +321,27 @@ def test_pwm_mode_stall_at_full_output_overloads(make_bus):
     assert abs(servo.current_a - servo.model.motor.stall_current_a) < 0.01  # stalled
     bus.step(1.0)
     assert c.one(read(1, 70, 1)).params[0] & OVERLOAD
+
+
+def test_gear_friction_is_dissipative_and_never_reverses_motion():
+    """MX-64 friction (bam m6): static >= kinetic at every torque; a coasting shaft loses
+    speed monotonically, never changes direction and comes to an exact rest, at the 1 ms
+    tick and at ten times it (the step does not depend on the tick being small)."""
+    k = servo_model(311).motor
+    for tau_m in (0.0, 0.5, 2.0, 8.0):
+        static = k.friction_budget_nm(0.0, tau_m)
+        for omega in (1e-4, 0.1, 1.0, 2.575, 6.6, 20.0):
+            assert k.friction_budget_nm(omega, tau_m) <= static
+            assert k.friction_budget_nm(-omega, tau_m) == k.friction_budget_nm(omega, tau_m)
+    for dt in (1e-3, 1e-2):
+        for current in (0.0, 0.5, -0.5):  # torque off; a current loop braking / pushing
+            motor = GearMotor(k)
+            motor.velocity_rad_s = k.no_load_speed_rad_s
+            load = -k.torque_constant_nm_per_a * current  # the load cancels the motor torque
+            speeds = []
+            for _ in range(int(2.0 / dt)):
+                motor.step(dt, 0.0, load, free=current == 0.0,
+                           current_a=None if current == 0.0 else current)
+                speeds.append(motor.velocity_rad_s)
+            assert all(0.0 <= b <= a for a, b in zip(speeds, speeds[1:], strict=False))
+            assert speeds[-1] == 0.0, (dt, current)
