@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from firmware_sim.devices.dynamixel.models import servo_model
@@ -343,5 +344,5 @@ def test_gear_friction_is_dissipative_and_never_reverses_motion():
                 motor.step(dt, 0.0, load, free=current == 0.0,
                            current_a=None if current == 0.0 else current)
                 speeds.append(motor.velocity_rad_s)
-            assert all(0.0 <= b <= a for a, b in zip(speeds, speeds[1:], strict=False))
+            assert all(0.0 <= b <= a for a, b in itertools.pairwise(speeds))
             assert speeds[-1] == 0.0, (dt, current)
