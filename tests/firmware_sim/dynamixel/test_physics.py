@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from firmware_sim.devices.dynamixel.models import servo_model
-from firmware_sim.devices.dynamixel.motor import GearMotor
+from firmware_sim.devices.dynamixel.motor import REST_SPEED_RAD_S, GearMotor
 from protocols.dynamixel import ALERT_BIT, read, write
 
 OVERLOAD = 0x20
@@ -35,7 +36,19 @@ def test_motor_constants_reproduce_datasheet():
             blocked.step(1e-3, k.nominal_voltage_v, -2000.0 * max(0.0, angle) - 20.0 * velocity)
         assert blocked.velocity_rad_s == 0.0
         assert math.isclose(blocked.current_a, k.stall_current_a, rel_tol=1e-9)
-        assert math.isclose(blocked.current_a * k.torque_constant_nm_per_a, k.stall_torque_nm)
+        # The datasheet stall torque is the kinetic one: after the load-dependent loss k_l.
+        assert math.isclose(blocked.current_a * k.torque_constant_nm_per_a
+                            * (1 - k.load_friction), k.stall_torque_nm)
+        # The wall takes the motor torque less a friction between the kinetic budget (no
+        # Stribeck excess) and the breakaway one (MX-64: a shaft creeping into the wall
+        # stops where s(w) -> 1, i.e. at the breakaway budget).
+        tau_m = blocked.current_a * k.torque_constant_nm_per_a
+        wall_nm = 2000.0 * blocked.position_rad
+        kinetic = k.friction_torque_nm + k.load_friction * tau_m
+        # (a breakaway slower than REST_SPEED_RAD_S in one tick counts as held)
+        slack = 2 * REST_SPEED_RAD_S * k.inertia_kg_m2 / 1e-3
+        breakaway = k.friction_budget_nm(0.0, tau_m)
+        assert tau_m - breakaway - slack <= wall_nm <= tau_m - kinetic + slack
 
 
 def test_position_step_converges_with_profile(make_bus):
@@ -264,7 +277,7 @@ def test_motor_model_against_datasheet_at_other_voltages():
         model = servo_model(number)
         k = model.motor
         for volts, stall_nm, _, no_load_rpm in model.info.curve:
-            stall = volts / k.resistance_ohm * k.torque_constant_nm_per_a
+            stall = volts / k.resistance_ohm * k.output_torque_per_a  # kinetic stall, after k_l
             free = GearMotor(k)
             for _ in range(2000):
                 free.step(1e-3, volts, 0.0)
@@ -309,3 +322,27 @@ def test_pwm_mode_stall_at_full_output_overloads(make_bus):
     assert abs(servo.current_a - servo.model.motor.stall_current_a) < 0.01  # stalled
     bus.step(1.0)
     assert c.one(read(1, 70, 1)).params[0] & OVERLOAD
+
+
+def test_gear_friction_is_dissipative_and_never_reverses_motion():
+    """MX-64 friction (bam m6): static >= kinetic at every torque; a coasting shaft loses
+    speed monotonically, never changes direction and comes to an exact rest, at the 1 ms
+    tick and at ten times it (the step does not depend on the tick being small)."""
+    k = servo_model(311).motor
+    for tau_m in (0.0, 0.5, 2.0, 8.0):
+        static = k.friction_budget_nm(0.0, tau_m)
+        for omega in (1e-4, 0.1, 1.0, 2.575, 6.6, 20.0):
+            assert k.friction_budget_nm(omega, tau_m) <= static
+            assert k.friction_budget_nm(-omega, tau_m) == k.friction_budget_nm(omega, tau_m)
+    for dt in (1e-3, 1e-2):
+        for current in (0.0, 0.5, -0.5):  # torque off; a current loop braking / pushing
+            motor = GearMotor(k)
+            motor.velocity_rad_s = k.no_load_speed_rad_s
+            load = -k.torque_constant_nm_per_a * current  # the load cancels the motor torque
+            speeds = []
+            for _ in range(int(2.0 / dt)):
+                motor.step(dt, 0.0, load, free=current == 0.0,
+                           current_a=None if current == 0.0 else current)
+                speeds.append(motor.velocity_rad_s)
+            assert all(0.0 <= b <= a for a, b in itertools.pairwise(speeds))
+            assert speeds[-1] == 0.0, (dt, current)
