@@ -28,8 +28,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
+from scipy.spatial.transform import Rotation
 
 
 def _handctl(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[str]:
@@ -107,6 +109,24 @@ def test_ruth_demo_grasps_moves_and_releases(tmp_path: Path) -> None:
     assert not truth["dropped"]
     loop = summary["loop"]
     assert loop["rate_hz"] == 200.0 and loop["cycles"] > 100
+    _check_outputs(summary, {"/hand/state", "/hand/command", "/supervisor/events",
+                             "/daemon/lifecycle", "/bus/dxl/raw"})
+
+
+@pytest.mark.backdoor("dynamixel")
+def test_srrs_demo_grasps_rotates_and_releases(tmp_path: Path) -> None:
+    summary = _run_demo("srrs", tmp_path / "srrs")
+    assert summary["ok"] and [p["name"] for p in summary["phases"]] == \
+        ["grasp", "manipulate", "release"]
+    turn = summary["comparisons"][0]
+    axis = np.asarray(turn["planned"]["axis"], dtype=float)
+    # recomputed from the world's rotations before and after (not the summary's error)
+    r0 = np.asarray(summary["truth"]["grasped"]["object"]["rotation"], dtype=float)
+    r1 = np.asarray(summary["truth"]["manipulated"]["object"]["rotation"], dtype=float)
+    rotvec = Rotation.from_matrix(r1 @ r0.T).as_rotvec()
+    about_axis = math.degrees(float(rotvec @ axis))
+    assert abs(about_axis - turn["planned"]["angle_deg"]) <= turn["tolerance"]["angle_deg"]
+    assert summary["truth"]["manipulated"]["object"]["phase"] != "dropped"
     _check_outputs(summary, {"/hand/state", "/hand/command", "/supervisor/events",
                              "/daemon/lifecycle", "/bus/dxl/raw"})
 

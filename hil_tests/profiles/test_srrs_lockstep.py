@@ -58,7 +58,8 @@ def test_a_rotation_about_x_turns_the_held_object_as_commanded(srrs: Lockstep) -
     r0 = _held(srrs)
     reply = srrs.supervisor.request("rotate", {"axis": [1, 0, 0], "angle_deg": 10.0})
     assert reply["cycles"] == 1
-    srrs.step()
+    # the rotation starts once the grip has settled (regrasp_settle_s in holding)
+    srrs.run_until(lambda: srrs.state() == "rotating", 2.0)
     srrs.run_until(lambda: srrs.state() != "rotating", 5.0)
     for _ in range(200):  # 1 s of holding: the rotated object stays where the IK put it
         srrs.step()
@@ -98,7 +99,7 @@ def test_a_large_rotation_runs_release_regrasp_cycles_and_keeps_the_object(
     r0 = _held(srrs)
     reply = srrs.supervisor.request("rotate", {"axis": [0, 0, 1], "angle_deg": 5.0})
     assert reply["cycles"] >= 2
-    srrs.step()
+    srrs.run_until(lambda: srrs.state() == "rotating", 2.0)
     seen: list[str] = []
     end = srrs.t_s + 30.0
     while srrs.t_s < end:
@@ -159,3 +160,19 @@ def test_a_transient_hold_keeps_the_grasp(srrs: Lockstep) -> None:
     assert truth["object"]["phase"] == "released" and len(truth["contacts"]) == 3
     sample = srrs.hand.read(time.monotonic() + 1.0).sample
     assert np.all(np.abs(sample.effort) >= srrs.supervisor.params.contact_current_a), sample
+
+
+def test_a_tracked_rotation_leads_the_fingers_along_its_own_goals(srrs: Lockstep) -> None:
+    """The fingers of a compliant (tracked) plan go where its goals take them, not along
+    the rigid IK path: the step advanced only while the next rigid waypoint lay within
+    max_lead_rad of the fingers, so near the end of a turn the path stopped advancing and
+    the rotation timed out (the demo, 1 run in 5 at load 2-4). A tight lead shows it."""
+    import dataclasses
+
+    srrs.supervisor.params = dataclasses.replace(srrs.supervisor.params, max_lead_rad=0.02)
+    _held(srrs)
+    srrs.supervisor.request("rotate", {"axis": [1, 0, 0], "angle_deg": 10.0})
+    srrs.run_until(lambda: srrs.state() == "rotating", 2.0)
+    srrs.run_until(lambda: srrs.state() != "rotating", 5.0)
+    assert srrs.state() == "holding", srrs.supervisor.status()["status"]
+    assert "rotated 10.0° in 1 cycle(s), open loop" in srrs.supervisor.outcome

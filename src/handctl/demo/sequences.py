@@ -13,7 +13,10 @@ program.
   grasp is checked); manipulate: ``move_to`` the object 5 mm along −x, turned −5°,
   from where it was grasped (the map's nearest pose is the plan); release.
 * **srrs**: grasp (fingers close by current, the contact triangle is checked);
-  manipulate: ``rotate`` 20° about the hand's z axis through the fixed centre; release.
+  manipulate: ``rotate`` 10° about the hand's x axis through the fixed centre, what one
+  grasp carries (about +z the R2 return springs unload the contacts: ~2° per grasp,
+  larger turns need release-regrasp cycles with the object held by its socket, which
+  the demo's free sphere does not have; docs/hand_sequences.md); release.
 * **heidari**: grasp open loop to the profile's excursion with the object's radius as
   hint (the model's prediction is checked); manipulate: hold 1 s (nothing is measured,
   nothing can be manipulated); release open loop.
@@ -52,7 +55,9 @@ TOLERANCES: dict[str, dict[str, float]] = {
     # last waypoint on each crank (≈ 0.75 mm at 25 mm), and the map's pose for a grid
     # point is exact to its grid (300 intervals).
     "ruth_palm": {"position_mm": 1.5, "angle_deg": 1.0},
-    # the rotation is open-loop IK about the fixed centre; contacts may roll
+    # the rotation is open loop (IK through the grasp's compliance model, no sensor on
+    # the object): 0.45° off in lock-step; the daemon on a loaded machine adds the
+    # fingers' tracking lag at the end of the move
     "srrs": {"angle_deg": 3.0, "position_mm": 3.0},
     # the lift is force/position control on oil-model estimates (no direct
     # position sensor on the fingertips)
@@ -113,7 +118,7 @@ def srrs(ctx: DemoContext) -> None:
     ctx.run_phase("grasp", "grasp", {}, done_to="holding",
                   fail_to=("releasing", "idle", "stopped"), timeout_s=15.0)
     r0 = np.asarray(ctx.snap("grasped")["object"]["rotation"], dtype=float)
-    axis, angle = [0.0, 0.0, 1.0], 20.0
+    axis, angle = [1.0, 0.0, 0.0], 10.0
     ctx.run_phase("manipulate", "rotate", {"axis": axis, "angle_deg": angle},
                   done_to="holding", done_from="rotating",
                   fail_to=("releasing", "idle", "stopped"), timeout_s=25.0)
@@ -123,7 +128,7 @@ def srrs(ctx: DemoContext) -> None:
     vec = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
     signed = achieved * (1.0 if float(vec @ np.asarray(axis)) >= 0 else -1.0)
     ctx.result.comparisons.append(Comparison(
-        "object rotation about the hand's z axis, deg (relative to the grasp)",
+        "object rotation about the hand's x axis, deg (relative to the grasp)",
         {"angle_deg": angle, "axis": axis}, {"angle_deg": signed},
         {"angle_deg": signed - angle}, {"angle_deg": TOLERANCES["srrs"]["angle_deg"]}))
     _release(ctx)

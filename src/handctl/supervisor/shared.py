@@ -222,17 +222,21 @@ class SharedPart:
         dropped, with an event saying so, when the hand has moved on, the hold
         escalates to the safe state, or ``stop``/``emergency_stop`` arrives.
         """
-        pending = self._applying
-        if pending is not None and self.transient_hold():
-            self._deferred.append(pending)
-            if not pending.waiting:
-                pending.waiting = True
-                self._cycle.events.append(Event(
-                    self.t_s, "request", f"{method} waits: the hand holds ({self.reason}); "
-                    "it applies when the hold clears"))
+        if self._applying is not None and self.transient_hold():
+            self._wait(method, f"the hand holds ({self.reason}); it applies when the hold "
+                               "clears")
             return
         self._cycle.events.append(Event(self.t_s, "request", f"{method} dropped: the hand "
                                         f"moved on to {self._leaf} before it applied"))
+
+    def _wait(self, method: str, why: str) -> None:
+        """In a request's ``apply``: try it again next step (an event says why, once)."""
+        pending = self._applying
+        assert pending is not None, "_wait is for a request's apply"
+        self._deferred.append(pending)
+        if not pending.waiting:
+            pending.waiting = True
+            self._cycle.events.append(Event(self.t_s, "request", f"{method} waits: {why}"))
 
     def _cancel_deferred(self, method: str) -> None:
         for pending in self._deferred:

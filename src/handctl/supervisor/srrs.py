@@ -129,6 +129,12 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             if self.state != "holding":
                 self._drop("rotate")
                 return
+            settle = self.params.regrasp_settle_s
+            if self.in_phase_s() < settle:
+                # the holder (the operator, the bulb's socket) lets go once the squeeze
+                # has built up; turning before fights it and the fingers slip
+                self._wait("rotate", f"the grip settles ({settle:g} s in holding)")
+                return
             self.task, self.cycle_index, self.rotated_rad = task, 0, 0.0
             self.fire("rotate", {"axis": axis.tolist(), "angle_deg": math.degrees(total),
                                  "cycles": task.cycles}, "rotate requested")
@@ -341,8 +347,14 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         due = min(len(path) - 1, int(self.in_phase_s() * p.rotation_speed_rad_s
                                      / p.rotation_step_rad) + 1)
         here = self.model.theta(self._positions())
+        # the waypoints the fingers are led along: a tracked (compliant) plan's own motor
+        # angles, which differ from the rigid IK path by the grasp's compliance (by more
+        # than max_lead_rad near the end of a 10° turn: the path then never advanced and
+        # the rotation timed out); otherwise the IK path
+        ways = (self.tracker.theta0 + np.asarray(t.goals[self.cycle_index])) if t.goals \
+            else path
         while self.step_index < due and float(np.max(np.abs(
-                path[self.step_index + 1] - here))) <= p.max_lead_rad:
+                ways[self.step_index + 1] - here))) <= p.max_lead_rad:
             self.step_index += 1
         contact = self.model.positions(path[self.step_index])
         at_end = self.segment_end.done(self.t_s, path, here,

@@ -51,9 +51,10 @@ class SrrsParams:
     #: so a finger that has to push the object along is not stopped by its current limit
     #: (the fingers' 1.0 A limit: the rotation's goals ask for up to ~0.6 A)
     rotate_current_a: float = 1.0
-    #: after a regrasp the grip settles this long (checking) before the next cycle turns:
-    #: the socket of the light-bulb task holds the object until the squeeze has built up
-    #: (firmware_sim world ``catch``: 0.3 s still, then 0.2 s to let go)
+    #: after a grasp (in holding, before a rotation starts) or a regrasp (checking, before
+    #: the next cycle turns) the grip settles this long: the operator or the socket of the
+    #: light-bulb task holds the object until the squeeze has built up (firmware_sim world:
+    #: 0.3 s still, then 0.2 s to let go)
     regrasp_settle_s: float = 0.6
     #: the fingers follow a compliant plan's angles (the tracking integral's gain, 1/s) ...
     rotate_track_gain_per_s: float = 8.0

@@ -116,7 +116,10 @@ class Rig:
                 f.step(s, self.plant)
                 if s.state == state:
                     return
-                if s.state == settle and f.decisions[-1].events and method != "release":
+                # settled: a transition into the settle state (a request that waits, e.g.
+                # srrs's rotate while the grip settles, is an event without one)
+                if s.state == settle and method != "release" and any(
+                        e.target == settle for e in f.decisions[-1].events):
                     break
                 if s.state == settle and method == "release":
                     break

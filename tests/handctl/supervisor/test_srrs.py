@@ -50,11 +50,29 @@ def rig(feed_class, follow_fn):
     return sup, feed, plant, contact
 
 
-def to_holding(sup, feed, plant):
+def to_holding(sup, feed, plant, settle=True):
+    """Grasp and hold; ``settle``: also let the grip settle (a rotation waits for it)."""
     feed.step(sup, plant)
     sup.request("grasp", {"object_mass_kg": 0.1})
     feed.run(sup, 2000, plant, until=lambda: sup.state == "holding")
     assert sup.state == "holding", sup.status()
+    if settle:
+        feed.run(sup, int(sup.params.regrasp_settle_s / feed.dt_s) + 1, plant)
+
+
+def test_a_rotation_waits_for_the_grip_to_settle(rig):
+    """Turning while the holder (operator, socket) still lets go fights it: the fingers
+    slipped at once in the demo; the request waits regrasp_settle_s in holding."""
+    sup, feed, plant, _ = rig
+    to_holding(sup, feed, plant, settle=False)
+    t_held = feed.t_s
+    sup.request("rotate", {"axis": [1.0, 0.0, 0.0], "angle_deg": 5.0})
+    feed.step(sup, plant)
+    assert sup.state == "holding"
+    assert any("rotate waits: the grip settles" in e.message for e in feed.events("request"))
+    feed.run(sup, 400, plant, until=lambda: sup.state == "rotating")
+    assert sup.state == "rotating"
+    assert feed.t_s - t_held >= sup.params.regrasp_settle_s
 
 
 def edges(feed):
