@@ -64,7 +64,12 @@ from protocols.hydraulic.frames import (
 __all__ = ["CommandGuard", "DriveError", "DriveHealth", "DriveNetwork", "DriveReading",
            "DriveSettings", "DriveTimeout", "DriveValueError", "HydraulicDrive",
            "StaleDataError"]
-from protocols.hydraulic.oil_model import OilCoefficients, OilModelEstimator
+from protocols.hydraulic.oil_model import (
+    Characteristic,
+    OilCoefficients,
+    OilEstimate,
+    OilModelEstimator,
+)
 
 COUNTER_MODULO = 256
 
@@ -86,6 +91,8 @@ class HydraulicDrive:
         self.health = DriveHealth()
         self._kalman = DriveKalmanFilter(tuning)
         self._oil = OilModelEstimator(coefficients)
+        #: x_A where the present stick began (None while the piston slides), m
+        self._stick_x_a_m: float | None = None
         self._cond = threading.Condition()
         self._last_counter: int | None = None
         self._counts = 0
@@ -200,7 +207,8 @@ class HydraulicDrive:
             est = self._kalman.update(t_s, frame.x_a_m, frame.pressure_bar)
             # Finger-side pressure: the station reading minus the hose's laminar loss.
             p_finger = est.pressure_bar - self.hose_bar_s_per_m * est.x_a_rate_m_s
-            oil = self._oil.step(est.x_a_m, p_finger, frame.motor_direction)
+            oil = self._slide_check(self._oil.step(est.x_a_m, p_finger, frame.motor_direction),
+                                    est.x_a_m, p_finger, frame.motor_direction)
             reading = DriveReading(
                 node=self.node, t_s=t_s, counter=frame.counter, x_a_raw_m=frame.x_a_m,
                 pressure_raw_bar=frame.pressure_bar, motor_direction=frame.motor_direction,
@@ -214,6 +222,37 @@ class HydraulicDrive:
             self._cond.notify_all()
         for listener in self.listeners:
             listener(reading)
+
+    def _slide_check(self, oil: OilEstimate, x_a_m: float, p_bar: float,
+                     motor_direction: int) -> OilEstimate:
+        """End a stick the oil volume contradicts (called with the lock held).
+
+        While the piston sticks, the rack's oil can only compress: advancing the rack by
+        ``2 F_R / (k1 − k2·k3/k4)`` (the stuck line's slope, ~0.035 mm here) raises the
+        estimate across the whole friction band, and the play operator moves on to its
+        moving branch. If the rack has driven twice that far in one direction and the
+        estimate still sticks, the pressure did not rise: the piston slides (free motion
+        after a retraction, whose held value stays above the sliding branch). The
+        estimator is then restarted on the motor's branch. Without this, x_F stayed
+        frozen while the piston moved 2 mm, the position law overshot, and the retraction
+        that followed put 4-5 N transients into F_K (lock-step, docs/hand_sequences.md)."""
+        if oil.characteristic not in (Characteristic.STUCK_AFTER_RISE,
+                                      Characteristic.STUCK_AFTER_FALL) or motor_direction == 0:
+            self._stick_x_a_m = None
+            return oil
+        if self._stick_x_a_m is None:
+            self._stick_x_a_m = x_a_m
+            return oil
+        k = self._oil.coeffs
+        slope = abs(k.k1_n_per_m - k.k2_n_per_bar * k.k3 / k.k4_m_per_bar) \
+            if k.k4_m_per_bar != 0.0 else math.inf
+        band_m = 2.0 * max(0.0, k.friction_n(p_bar)) / slope
+        if (x_a_m - self._stick_x_a_m) * motor_direction < 2.0 * band_m:
+            return oil
+        self._stick_x_a_m = None
+        self.health.slides_detected += 1
+        self._oil.reset()
+        return self._oil.step(x_a_m, p_bar, motor_direction)
 
     # -- host API ---------------------------------------------------------------------------
     @property
@@ -284,6 +323,7 @@ class HydraulicDrive:
             if hose_bar_s_per_m is not None:
                 self.hose_bar_s_per_m = hose_bar_s_per_m
             self._oil = OilModelEstimator(coefficients)
+            self._stick_x_a_m = None
 
     def _send(self, mode: DriveMode, setpoint: float, enable: bool) -> None:
         with self._send_lock:

@@ -85,4 +85,6 @@ class DriveHealth:
     send_retries: int = 0
     #: commands refused before sending (limit reached, stale or missing feedback)
     refused_commands: int = 0
+    #: sticks the oil volume contradicted (the estimator restarted on the moving branch)
+    slides_detected: int = 0
     last_error: str = ""

@@ -119,7 +119,9 @@ def build(profile: TumProfile, endpoints: Mapping[str, str] | None = None) -> Tu
     try:
         drives = profile.make_drives(network)
         group = HydraulicActuators(network, drives, {n: profile.limits_for(n) for n in drives},
-                                   name=bus, safe_state=profile.safe_state)
+                                   name=bus, safe_state=profile.safe_state,
+                                   force_gain_m_s_per_n=profile.control.force_gain_m_s_per_n,
+                                   position_gain_per_s=profile.control.position_gain_per_s)
     except BaseException:
         network.close()
         raise

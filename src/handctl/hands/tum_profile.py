@@ -12,6 +12,7 @@ and where they came from, which ``handctl calibrate oil`` rewrites), and:
   node's pressure cut-off, the piston's travel, the motor's top rack speed,
   the seed's individual finger force): each joint's limits must lie inside;
 * ``[sensors]`` — plausible sensor ranges and the Kalman noise levels;
+* ``[control]`` — the gains of the drive adapter's force and position laws;
 * ``[finger]``, ``[hand]``, ``[grasp]`` — the finger linkage (TumFingerGeometry),
   the hand layout and the grasp model the supervisor's :class:`TumModel` is
   made from (as ``firmware_sim/world/tum.toml`` describes the same hand).
@@ -81,6 +82,13 @@ class SensorSettings(msgspec.Struct, forbid_unknown_fields=True):
     pressure_accel_bar_s2: float = 2000.0
 
 
+class ControlSettings(msgspec.Struct, forbid_unknown_fields=True):
+    """Gains of the drive adapter's force and position laws (drivers/hydraulic_control.py)."""
+
+    force_gain_m_s_per_n: float = 2.0e-4
+    position_gain_per_s: float = 30.0
+
+
 class FingerSection(msgspec.Struct, forbid_unknown_fields=True):
     """One finger's linkage (every finger is the same, seed 004 §6.3.1), mm and degrees."""
 
@@ -119,6 +127,7 @@ class TumProfileFile(CommonProfile, forbid_unknown_fields=True):
     joint: dict[str, HydraulicJointSection] = msgspec.field(default_factory=dict)
     hardware: HardwareSettings = msgspec.field(default_factory=HardwareSettings)
     sensors: SensorSettings = msgspec.field(default_factory=SensorSettings)
+    control: ControlSettings = msgspec.field(default_factory=ControlSettings)
     finger: FingerSection | None = None
     hand: HandSection | None = None
     grasp: GraspSection | None = None
@@ -193,6 +202,10 @@ class TumProfile(HandProfile):
     @property
     def sensors(self) -> SensorSettings:
         return self.sections.sensors
+
+    @property
+    def control(self) -> ControlSettings:
+        return self.sections.control
 
     @property
     def calibration(self) -> dict[str, CalibrationInfo]:
@@ -315,6 +328,8 @@ def validate(path: str, data: dict[str, Any]) -> TumProfile:
     if len(modbus) > 1:
         raise ConfigError(path, f"bus.{modbus[1]}", "one load cell (Modbus bus) at most")
     _check_limits(path, raw)
+    for key in ("force_gain_m_s_per_n", "position_gain_per_s"):
+        finite(path, f"control.{key}", getattr(raw.control, key), positive=True)
     for key in ("finger", "hand", "grasp"):
         if getattr(raw, key) is None:
             raise ConfigError(path, key, f"missing [{key}] table (see configs/tum.toml)")
@@ -407,5 +422,6 @@ def _check_poses(path: str, profile: TumProfile) -> None:
                                       "and the linkage set it)")
 
 
-__all__ = ["CalibrationInfo", "HardwareSettings", "SensorSettings", "SharedLimits", "TumProfile",
+__all__ = ["CalibrationInfo", "ControlSettings", "HardwareSettings", "SensorSettings",
+           "SharedLimits", "TumProfile",
            "TumProfileFile", "load_profile", "profile_from_data", "validate"]

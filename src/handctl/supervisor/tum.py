@@ -3,8 +3,10 @@
 Positions are finger pistons x_F (m), efforts finger forces F_K (N), both as
 the drives' oil model estimates them (seed 004 eq. 6.4). Positioning,
 curling, vertical closing and opening are position control
-(``Setpoint(position=x_F)``). A fingertip touches when its finger's largest
-force estimate reaches ``contact_force_n``; that finger then stops.
+(``Setpoint(position=x_F)``). A fingertip touches when one of its drives'
+force estimates has risen by ``contact_force_n`` above its lowest value of the
+vertical closing (a rise, not a level: :meth:`TumSupervisor.all_in_contact`);
+that finger then stops.
 
 The grasp check, one test per cycle: Edwards's stability and finite-friction
 closure on the four fingertip contacts (normals towards their centroid),
@@ -66,9 +68,9 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
         self.model = hand.model if isinstance(hand.model, TumModel) else TumModel()
         m, p = self.model, self.params
         self.neutral = np.tile(m.positions(0.0, 0.0, 0.0), N_FINGERS)
-        self.curled = np.tile(m.positions(0.0, 0.0, p.curl_middle_rad), N_FINGERS)
-        self.flexed = np.tile(m.positions(m.finger.flexion_range_rad[1], 0.0,
-                                          p.curl_middle_rad), N_FINGERS)
+        self.curled = np.concatenate([m.positions(0.0, 0.0, c) for c in p.curl_middle_rad])
+        self.flexed = np.concatenate([m.positions(m.finger.flexion_range_rad[1], 0.0, c)
+                                      for c in p.curl_middle_rad])
         for name, pos in (("neutral", self.neutral), ("curled", self.curled),
                           ("flexed", self.flexed)):
             for d, x in zip(DRIVES, pos, strict=True):
@@ -89,6 +91,10 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
         self.f_min = p.min_normal_force_n
         self.move: TumMove | None = None
         self.path_index = 0
+        #: per drive, the lowest force estimate of the present vertical closing, N
+        self.floor_n = np.full(len(DRIVES), np.inf)
+        #: the pistons' drift from the checked grasp when a manipulation starts, m
+        self.move_base = np.zeros(len(DRIVES))
 
     # -- requests -----------------------------------------------------------------------------
     def plan_grasp(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
@@ -175,6 +181,7 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
         for d in self.touch:
             d.reset()
         self.in_contact = [False] * N_FINGERS
+        self.floor_n = np.full(len(DRIVES), np.inf)
 
     resume_vertical_closing = enter_vertical_closing
 
@@ -185,15 +192,28 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
 
     @guard
     def all_in_contact(self) -> tuple[bool, dict[str, Any]]:
+        """Every fingertip touches: its force estimate has risen by ``contact_force_n``
+        above the lowest estimate of this phase, for ``contact_dwell_s``.
+
+        A rise, not a level: at rest the oil model holds the value of its last moving
+        branch (the stiction play of seed 004 Fig. 6.7), which may lie anywhere in the
+        friction band (2 F_R, 2-3 N here) above the truth; a finger that starts moving
+        forward without touching comes down to the rising branch (free motion: about
+        0.5 N, the seal's viscous part the oil model does not have). Measured against
+        the world's truth in hil_tests/profiles/test_tum_lockstep.py."""
         p = self.params
-        f = self._forces().reshape(N_FINGERS, 3)
-        peak = np.nanmax(np.where(np.isnan(f), -np.inf, f), axis=1)
+        f = self._forces()
+        known = ~np.isnan(f)
+        self.floor_n[known] = np.minimum(self.floor_n[known], f[known])
+        rise = np.where(known & np.isfinite(self.floor_n), f - self.floor_n, -np.inf)
+        peak = rise.reshape(N_FINGERS, 3).max(axis=1)
         for k in range(N_FINGERS):
             if not self.in_contact[k] and self.touch[k].update(
                     self.t_s, bool(peak[k] >= p.contact_force_n), p.contact_dwell_s):
                 self.in_contact[k] = True
         return all(self.in_contact), {"contact": list(self.in_contact),
-                                      "peak_force_n": peak.tolist(),
+                                      "peak_rise_n": np.where(np.isfinite(peak), peak,
+                                                              np.nan).tolist(),
                                       "threshold_n": p.contact_force_n}
 
     @guard
@@ -298,6 +318,16 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
     def enter_manipulating(self) -> None:
         self.slip_watch.reset()
         self.path_index = 0
+        # The path's steps go out relative to where the hold has put the pistons (not as
+        # absolute IK results): through a finger's lever (~12) a 0.1 mm error of the
+        # oil-model x_F is ~1.2 mm at the tip, as much as the pads are pressed in; absolute
+        # targets let go of the object (lock-step: dropped in 3 of 3 runs).
+        self.move_base = np.zeros(len(DRIVES))
+        if self.held is not None:
+            now = self._x()
+            held = np.concatenate([self.model.positions(*q) for q in self.held.q])
+            if np.all(np.isfinite(now)):
+                self.move_base = now - held
 
     @property
     def manipulate_timeout_s(self) -> float:
@@ -310,11 +340,12 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
             return self._hold_forces()
         per_step = self.params.path_step_m / self.params.manipulate_speed_m_s
         due = min(len(mv.positions) - 1, int(self.in_phase_s() / per_step) + 1)
-        here = self._x()
+        here = self._x() - self.move_base
         while self.path_index < due and float(np.max(np.abs(
                 mv.positions[self.path_index + 1] - here))) <= self.params.max_lead_m:
             self.path_index += 1   # the fingers follow: never run further ahead than that
-        x, f = mv.positions[self.path_index], mv.efforts[self.path_index]
+        x = mv.positions[self.path_index] + self.move_base
+        f = mv.efforts[self.path_index]
         return {d: Setpoint(position=float(a), effort=float(b))
                 for d, a, b in zip(DRIVES, x, f, strict=True)}
 
@@ -323,7 +354,15 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
         mv, held = self.move, self.held
         if mv is None or held is None:
             return True, {"plan": "discarded after a fault"}
-        done = self.path_index == len(mv.positions) - 1
+        # done once the last step has been commanded and the pistons have reached it, or
+        # have had manipulate_settle_s after the planned duration (a finger pressing on the
+        # object may stop short of a force-limited goal); the hold switched on as soon as
+        # the last step was sent ended the move ~40 % short (lock-step)
+        last = self.path_index == len(mv.positions) - 1
+        reached = float(np.max(np.abs(self._x() - self.move_base - mv.positions[-1]))) \
+            <= self.params.reach_tolerance_m
+        settled = self.in_phase_s() >= mv.duration_s + self.params.manipulate_settle_s
+        done = last and (reached or settled)
         if done:
             held.tips_m = held.tips_m + mv.offset_m
             held.centre_m = held.centre_m + mv.offset_m

@@ -29,14 +29,23 @@ class TumParams:
     stroke_speed_m_s: float = 0.01
     #: basic pistons' speed while closing vertically onto the object
     approach_speed_m_s: float = 0.004
-    #: middle-joint curl of the pre-grasp shape ("closing the finger")
-    curl_middle_rad: float = math.radians(30.0)
-    #: a finger touches when its largest force estimate reaches this
+    #: middle-joint curl of each finger's pre-grasp shape ("closing the finger"), f1..f4.
+    #: The curl must leave every fingertip outside the object it closes round (the
+    #: seed's cuboid: 15 mm across between fingers 1 and 3, 25 mm between 2 and 4, 9 mm
+    #: pads): 30° swung the distal links 29 mm inwards and they hit the object before
+    #: the vertical closing began. The vertical closing flexes the basic joints, so a tip
+    #: meets its face at the full reach of its curled finger; 20° leaves the tips 7 mm
+    #: (fingers 2, 4) and 12 mm (1, 3) clear of the faces and meets them with the basic
+    #: joints at 5-8° flexion: room to squeeze and to move the grasp ±2 mm along z
+    #: (nearly straight fingers could not: "no joint angles reach ...", docs/hand_sequences.md).
+    curl_middle_rad: tuple[float, float, float, float] = (math.radians(20.0),) * 4
+    #: a finger touches when a drive's force estimate has risen this much in the
+    #: vertical closing (above its lowest value there)
     contact_force_n: float = 3.0
     #: how long the force must stay up to count as a contact
     contact_dwell_s: float = 0.05
     #: every finger's least normal force in the distribution
-    min_normal_force_n: float = 1.5
+    min_normal_force_n: float = 2.5
     #: a holding finger whose largest force estimate falls below this has lost contact
     contact_lost_force_n: float = 0.5
     #: how long a lost contact must last to be a slip
@@ -53,6 +62,8 @@ class TumParams:
     path_step_m: float = 0.0005
     #: manipulation targets lie this far inside the object along each normal
     squeeze_m: float = 0.001
+    #: after the planned duration, how long the fingers get to reach the path's end
+    manipulate_settle_s: float = 0.2
     #: a manipulation step is sent only while the pistons are within this of it
     max_lead_m: float = 0.003
     #: phase timeouts: positioning, closing, vertical closing, checking, opening

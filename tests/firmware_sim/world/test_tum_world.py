@@ -146,7 +146,9 @@ def test_four_fingers_grasp_and_hold_the_seeds_cuboid() -> None:
     """seeds/004 §6.4: the 195 g, 15×25×40 mm cuboid held against gravity. The drives stall on
     it (pistons stop, pressure at the target) and the object hangs in the fingers."""
     hand = Hand()
-    hand.run(1.5)
+    # closed and still by ~1.0 s, let go ~0.3 s later, the support gone 0.2 s after that
+    # (the fingers stand 50 mm off the axis: 5-8° of flexion before the tips touch)
+    hand.run(2.0)
     w = hand.world
     assert not w.supported and not w.dropped
     assert set(hand.normal_by_finger()) == {1, 2, 3, 4}
@@ -163,7 +165,7 @@ def test_the_force_coupling_with_the_drive_plants_is_steady() -> None:
     """The piston forces come back from the world one plant step late; at a hold they must
     settle, not ring (docs/world_tum.md: contact stiffness and object-side damping)."""
     hand = Hand()
-    hand.run(1.2)
+    hand.run(1.8)   # held, let go and settled (see the test above)
     trace = []
     for _ in range(200):
         hand.run(1e-3)

@@ -44,7 +44,7 @@ def test_the_built_hand_is_the_supervisors_hand(tmp_path, station) -> None:
         assert hand.joints == offline_hand("tum").joints
         assert isinstance(build_supervisor(hand), TumSupervisor)
         assert isinstance(hand.model, TumModel)
-        assert hand.model.base_radius_m == pytest.approx(0.035)  # the world's palm
+        assert hand.model.base_radius_m == pytest.approx(0.050)  # the world's palm
         assert hand.model.stroke_offsets_m == pytest.approx((0.0018, 0.0018, 0.0))
         assert hand.endpoints == {"can": s.endpoints["can"]}
 

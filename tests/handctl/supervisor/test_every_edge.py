@@ -99,7 +99,7 @@ class Rig:
         elif self.name == "srrs":
             out.append(("rotate", {"axis": [0, 0, 1], "angle_deg": 30.0}, "holding"))
         elif self.name == "tum":
-            out.append(("move_to", {"offset_mm": [0.0, 0.0, 2.0]}, "holding"))
+            out.append(("move_to", {"offset_mm": [0.0, 0.0, -2.0]}, "holding"))
         out.append(("release", {}, "idle"))
         del s
         return out

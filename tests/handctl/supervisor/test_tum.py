@@ -94,14 +94,16 @@ def test_manipulation_translates_the_grasp(rig):
     sup, feed, plant = rig
     to_holding(sup, feed, plant)
     before = sup.held.tips_m.copy()
-    reply = sup.request("move_to", {"offset_mm": [0.0, 0.0, 2.0]})
+    # towards the palm (up, against gravity: palm down); away from it the tips would have
+    # to reach further than the curled fingers do
+    reply = sup.request("move_to", {"offset_mm": [0.0, 0.0, -2.0]})
     assert reply["steps"] == 4
     feed.step(sup, plant)
     assert sup.state == "manipulating"
     sp = feed.last.setpoints[DRIVES[0]]
     assert sp.position is not None and sp.effort is not None   # force-limited position
     feed.run(sup, 500, plant, until=lambda: sup.state == "holding")
-    assert sup.held.tips_m - before == pytest.approx(np.tile([0.0, 0.0, 0.002], (4, 1)))
+    assert sup.held.tips_m - before == pytest.approx(np.tile([0.0, 0.0, -0.002], (4, 1)))
     with pytest.raises(RequestError) as e:
         sup.request("move_to", {"offset_mm": [0.0, 0.0, 30.0]})
     assert e.value.field == "offset_mm" and "step" in str(e.value)

@@ -1,0 +1,137 @@
+"""The TUM sequence (seed 004 Fig. 6.10) against the simulated world in lock-step.
+
+Lock-step (:mod:`lockstep`): the real ``TumHand`` over the slcan pty, the real
+``TumSupervisor``, the world and its twelve drive plants on a stepped clock; the
+ground truth (contacts, object pose) from the simulator's backdoor. What each
+test pins down was broken before (docs/hand_sequences.md, the tum part): the
+curl ran into the object, the force estimates reported contacts the world did
+not have, and the move was refused or let the object go.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from lockstep import Lockstep
+
+pytestmark = pytest.mark.backdoor("can")
+
+#: the commanded move: 2 mm towards the palm (up: the palm faces down, gravity is +z)
+MOVE_MM = np.array([0.0, 0.0, -2.0])
+#: the achieved move is within this of the command (measured -0.6 to -1.3 mm along z in
+#: lock-step: the goals move the tips 2 mm, the object lags by the pads' compliance and
+#: sags back ~0.5 mm on its tangential pads when the hold's force control takes over)
+MOVE_TOLERANCE_MM = 1.5
+#: sideways the object stays within this of where it was
+SIDEWAYS_MM = 1.0
+
+
+@pytest.fixture
+def tum() -> Iterator[Lockstep]:
+    rig = Lockstep("tum")
+    try:
+        yield rig
+    finally:
+        rig.close()
+
+
+def _fingers(truth: dict) -> set[int]:
+    return {int(c["finger"]) for c in truth["contacts"]}
+
+
+def _grasp(rig: Lockstep) -> None:
+    rig.step()
+    rig.step()
+    rig.supervisor.request("grasp", {})
+    rig.run_until(lambda: rig.state() in ("holding", "vertical_opening", "opening"), 10.0)
+    assert rig.state() == "holding", rig.supervisor.status()["status"]
+
+
+def test_the_grasp_pattern_holds_moves_and_releases_the_seeds_cuboid(tum: Lockstep) -> None:
+    """position -> curl -> vertical closing -> check -> hold -> move 2 mm -> hold -> open,
+    with the object held by all four fingertips throughout and where it was moved to."""
+    _grasp(tum)
+    assert tum.states[-5:] == ["positioning", "closing", "vertical_closing", "checking",
+                               "holding"]
+    # the hand's support of the object ends: only the fingers hold it
+    tum.run_until(lambda: not tum.truth()["object"]["supported"], 3.0)
+    for _ in range(60):
+        tum.step()
+    before = tum.truth()
+    assert _fingers(before) == {1, 2, 3, 4} and not before["object"]["dropped"]
+    reply = tum.supervisor.request("move_to", {"offset_mm": MOVE_MM.tolist()})
+    assert reply["steps"] == 4
+    tum.step()
+    assert tum.state() == "manipulating"
+    tum.run_until(lambda: tum.state() != "manipulating", 3.0)
+    assert tum.state() == "holding", tum.supervisor.status()["status"]
+    for _ in range(100):   # 0.5 s of holding at the new place
+        tum.step()
+    assert tum.state() == "holding", tum.supervisor.status()["status"]
+    after = tum.truth()
+    assert _fingers(after) == {1, 2, 3, 4} and not after["object"]["dropped"]
+    moved = (np.array(after["object"]["position_m"])
+             - np.array(before["object"]["position_m"])) * 1e3
+    assert abs(moved[2] - MOVE_MM[2]) < MOVE_TOLERANCE_MM, moved
+    assert np.linalg.norm(moved[:2]) < SIDEWAYS_MM, moved
+    tum.supervisor.request("release", {})
+    tum.run_until(lambda: tum.state() == "idle", 8.0)
+    assert tum.states[-3:] == ["vertical_opening", "opening", "idle"]
+    assert not tum.truth()["contacts"]
+
+
+def _watch_contacts(rig: Lockstep, timeout_s: float) -> list[tuple[int, float, list[float]]]:
+    """Step through the vertical closing; per finger flagged in contact: the finger, the
+    flag's time and the times (world clock) at which the world had it touching."""
+    touched: dict[int, list[float]] = {k: [] for k in range(1, 5)}
+    flagged: list[tuple[int, float, list[float]]] = []
+    end = rig.t_s + timeout_s
+    while rig.t_s < end:
+        before = list(rig.supervisor.in_contact)
+        rig.step()
+        truth = rig.truth()
+        for k in _fingers(truth):
+            touched[k].append(truth["t_s"])
+        for k, (was, now) in enumerate(zip(before, rig.supervisor.in_contact, strict=True)):
+            if now and not was:
+                flagged.append((k + 1, truth["t_s"], list(touched[k + 1])))
+        if rig.state() not in ("idle", "positioning", "closing", "vertical_closing"):
+            break
+    return flagged
+
+
+def test_a_contact_is_reported_only_when_the_world_has_one(tum: Lockstep) -> None:
+    """Was: the basic drives' estimates sat at 3-4 N in free motion (the oil column had
+    cavitated at start-up, x_F off by 0.5 mm; the play operator's held value) and the
+    absolute 3 N test flagged every finger within 50 ms while the world had two contacts.
+    Now every finger flagged in contact touches in the world, within the contact dwell
+    (50 ms) plus one cycle before the flag; the pads let the object rattle, so a finger
+    may have let go again by the time its dwell has run."""
+    tum.step()
+    tum.step()
+    tum.supervisor.request("grasp", {})
+    flagged = _watch_contacts(tum, 8.0)
+    assert sorted(k for k, _, _ in flagged) == [1, 2, 3, 4]
+    window = tum.supervisor.params.contact_dwell_s + 2 * tum.period_s
+    for finger, t, touched in flagged:
+        assert any(t - window <= s <= t for s in touched), (finger, t, touched[-3:])
+
+
+def test_no_contact_is_reported_when_the_object_is_out_of_reach() -> None:
+    """A box wider than the open hand stays beyond the fingertips: the fingers flex fully,
+    the estimates never report a touch, and the sequence says there was no object."""
+    rig = Lockstep("tum", object_spec="box:100x100x40mm")
+    try:
+        assert "too large" in rig.truth()["object"]["placement"]
+        rig.step()
+        rig.step()
+        rig.supervisor.request("grasp", {})
+        flagged = _watch_contacts(rig, 8.0)
+        assert flagged == []
+        rig.run_until(lambda: rig.state() == "idle", 10.0)
+        assert "no object" in rig.supervisor.outcome
+        assert not rig.truth()["contacts"]
+    finally:
+        rig.close()
