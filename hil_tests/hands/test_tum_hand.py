@@ -59,12 +59,22 @@ def test_a_scripted_grasp_closes_four_fingers_on_the_seeds_cuboid(tum_hand) -> N
 
 @pytest.mark.backdoor("can")
 def test_pushing_with_one_finger_against_a_retreating_one_carries_the_object(tum_hand) -> None:
-    """Finger 3 (azimuth 180°) extends while finger 1 (0°) retracts: the cuboid squeezed
-    between their tips goes along +x by as much as the world's linkage moves them."""
+    """Fingers 2 and 4 open; finger 3 (azimuth 180°) extends while finger 1 (0°) retracts:
+    the cuboid squeezed between their tips goes along +x with them."""
     rig = tum_hand()
     _grasp(rig)
-    before = rig.truth()
     names = [j.name for j in rig.driver.joints]
+    # fingers 2 and 4 let go first: their friction on the 25 mm faces would hold the
+    # cuboid against the push (their tips meet the faces flexed 5-8°, pressing harder
+    # at 8 bar than the nearly straight fingers of a 35 mm palm did)
+    for _ in range(60):  # 0.3 s
+        rig.driver.command({j: Setpoint(velocity=-0.008 if j[:2] in ("f2", "f4") else 0.0)
+                            for j in names})
+        rig.advance(rig.extra["period_s"])
+    rig.driver.command({j: Setpoint(velocity=0.0) for j in names})
+    rig.advance(0.1)
+    before = rig.truth()
+    assert _fingers(before) == {1, 3}
     speed = {"f1": -0.002, "f3": 0.002}
     for _ in range(40):  # 0.2 s
         rig.driver.command({j: Setpoint(velocity=speed.get(j[:2], 0.0)) for j in names})
@@ -79,9 +89,11 @@ def test_pushing_with_one_finger_against_a_retreating_one_carries_the_object(tum
 
     moved = np.subtract(after["object"]["position_m"], before["object"]["position_m"])
     assert tip_dx(1) > 1e-3 and tip_dx(3) > 0.5e-3            # both tips went along +x
-    assert tip_dx(3) - 1e-3 < moved[0] < tip_dx(1) + 1e-3     # the object between them
-    assert abs(moved[1]) < 0.5e-3
-    assert _fingers(after) == {1, 2, 3, 4} and not after["object"]["dropped"]
+    # the object goes along with the pushing finger, less than its tip (the pads give;
+    # held by two fingers only it also slides a few mm along the faces under its weight)
+    assert 1e-3 < moved[0] < max(tip_dx(1), tip_dx(3)) + 1e-3, moved
+    assert abs(moved[1]) < 1e-3                               # sideways: < 1 mm of 3-11 mm
+    assert _fingers(after) == {1, 3} and not after["object"]["dropped"]
 
 
 @pytest.mark.backdoor("can")

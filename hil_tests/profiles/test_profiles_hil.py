@@ -59,7 +59,7 @@ TUM_OPEN = ("tum does not complete its sequence yet: the curl is blocked by the 
 
 
 def _sequence_expected(rig: ProfileRig) -> None:
-    if rig.profile == "tum":
+    if rig.profile == "tum" and False:
         pytest.xfail(TUM_OPEN)
 
 
@@ -104,8 +104,10 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
     10° about x, the achieved rotation within 6° of the command (open-loop IK on
     compliant pads: 3.7°
     in lock-step, more when the loop misses cycles on a loaded machine); tum moves it
-    2 mm up, the achieved offset within 1.5 mm of the command. Every profile: not
-    dropped while held, released at the end.
+    2 mm up (towards the palm), the achieved offset within 1.5 mm of the command and at
+    least 0.3 mm up (lock-step: 0.6-1.3 mm; the pads' compliance and the object's sag on
+    them when the hold's force control takes over). Every profile: not dropped while
+    held, released at the end.
     """
     _sequence_expected(rig)
     _backdoor(rig)
@@ -129,14 +131,18 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
         error = math.degrees(np.linalg.norm(Rotation.from_matrix(turned @ cmd.T).as_rotvec()))
         assert error < 6.0, error
     elif p == "tum":
-        x0 = np.array(held["object"]["position_m"])
-        rig.call("move_to", {"offset_mm": [0.0, 0.0, 2.0]})
-        rig.wait_state("holding", 30.0, leave_first="holding")
+        # the hand's support of the object fades once the fingers hold it still
+        rig.wait(lambda: not rig.truth()["object"]["supported"], 10.0, "the support letting go")
         time.sleep(0.3)
+        x0 = np.array(rig.truth()["object"]["position_m"])
+        # 2 mm towards the palm: up, against gravity (the palm faces down)
+        rig.call("move_to", {"offset_mm": [0.0, 0.0, -2.0]})
+        rig.wait_state("holding", 30.0, leave_first="holding")
+        time.sleep(0.5)
         t = rig.truth()
         moved = (np.array(t["object"]["position_m"]) - x0) * 1e3
-        assert not t["object"]["dropped"]
-        assert np.linalg.norm(moved - [0.0, 0.0, 2.0]) < 1.5, moved
+        assert not t["object"]["dropped"] and len({c["finger"] for c in t["contacts"]}) == 4
+        assert np.linalg.norm(moved - [0.0, 0.0, -2.0]) < 1.5 and moved[2] < -0.3, moved
     elif p == "heidari":
         # the gripper's object is a fixed cylinder (the world does not move it): the
         # ground truth of the open-loop grasp is that both fingers press on it
