@@ -46,6 +46,11 @@ class Lockstep:
                 # the simulator shares this process (and its GIL): a reply may wait for a
                 # thread switch, so the reply window gets 50 ms of host latency (the profile's
                 # 2 ms is for a USB adapter to a separate device)
+                if hasattr(group, "wait_for_new"):
+                    # stepped: the frames of this step are in flight when the read starts;
+                    # a read must take them, not the previous step's (TumHand's real-time
+                    # loop takes the newest without waiting)
+                    group.wait_for_new = True
                 bus = getattr(group, "bus", None)
                 if bus is not None and hasattr(bus, "host_latency_s"):
                     bus.host_latency_s = 0.05

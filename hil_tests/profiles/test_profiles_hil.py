@@ -51,16 +51,16 @@ def rig(request: pytest.FixtureRequest, hil_target: Any,
         r.stop()
 
 
-#: why the TUM hand's sequence is not yet expected to complete through the daemon (the
-#: tests still start its processes and stop at this line, visible as xfailed in every run)
-TUM_OPEN = ("tum does not complete its sequence yet: the curl is blocked by the default "
-            "object, the force estimates report contacts the world does not have, and "
-            "200 Hz is not held on 2 cores (docs/hand_sequences.md; issue 14)")
+#: per test, why the TUM hand is not yet expected to pass it through the daemon (the test
+#: still starts its processes and stops at this line, visible as xfailed in every run);
+#: a test not named here runs. The sequence itself completes (lock-step:
+#: test_tum_lockstep.py; through the daemon: this file's sequence test).
+TUM_OPEN: dict[str, str] = {}
 
 
-def _sequence_expected(rig: ProfileRig) -> None:
-    if rig.profile == "tum" and False:
-        pytest.xfail(TUM_OPEN)
+def _sequence_expected(rig: ProfileRig, test: str = "sequence") -> None:
+    if rig.profile == "tum" and test in TUM_OPEN:
+        pytest.xfail(TUM_OPEN[test])
 
 
 def _backdoor(rig: ProfileRig) -> None:
@@ -166,7 +166,7 @@ def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -
     and a new grasp recover. heidari: the Maestro has no per-servo fault to report
     (no feedback at all); its hardware fault is a controller that stops answering
     (``mute``), named as the bus's timeout."""
-    _sequence_expected(rig)
+    _sequence_expected(rig, "overload")
     _backdoor(rig)
     _ready(rig)
     grasp(rig)
@@ -208,7 +208,7 @@ def test_a_bus_unplugged_mid_run_is_reported_and_the_daemon_answers(rig: Profile
     """The cable pulled while the hand holds (heidari: while it closes): the fault names
     the bus, the daemon stays up (``status`` answers, lifecycle ``fault`` or the supervisor
     safe), and after ``replug`` + ``recover`` the hand is active again without a restart."""
-    _sequence_expected(rig)
+    _sequence_expected(rig, "unplug")
     _backdoor(rig)
     _ready(rig)
     bus = next(iter(rig.status("hand")["hand"]["endpoints"]))

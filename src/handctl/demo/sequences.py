@@ -18,8 +18,8 @@ program.
   hint (the model's prediction is checked); manipulate: hold 1 s (nothing is measured,
   nothing can be manipulated); release open loop.
 * **tum**: grasp as in Fig. 6.10 (position, close, vertical closing, check, hold);
-  manipulate: ``move_to`` ``offset_mm`` [0, 0, 5] (a 5 mm lift); release (vertical
-  opening, opening).
+  manipulate: ``move_to`` ``offset_mm`` [0, 0, -2] (a 2 mm lift towards the palm);
+  release (vertical opening, opening).
 
 Tolerances (planned vs achieved) are stated in :data:`TOLERANCES` with their reasons.
 """
@@ -150,11 +150,16 @@ def heidari(ctx: DemoContext) -> None:
 
 
 def tum(ctx: DemoContext) -> None:
-    """Fig. 6.10: position, close, vertical closing, check, hold; lift 5 mm; open."""
+    """Fig. 6.10: position, close, vertical closing, check, hold; lift 2 mm; open."""
+    # held 1 s before the move: the world's support of the object (where the hand was
+    # positioned round it) fades once the fingers hold it still (0.3 s + 0.2 s)
     ctx.run_phase("grasp", "grasp", {}, done_to="holding",
-                  fail_to=("vertical_opening", "opening", "idle", "stopped"), timeout_s=25.0)
+                  fail_to=("vertical_opening", "opening", "idle", "stopped"), timeout_s=25.0,
+                  hold_s=1.0)
     p0 = object_pose("tum", ctx.snap("grasped"))["position_mm"]
-    offset = [0.0, 0.0, 5.0]
+    # 2 mm up: towards the palm, against gravity (the palm faces down); the curled fingers
+    # cannot reach further away from the palm than where they hold the object
+    offset = [0.0, 0.0, -2.0]
     ctx.run_phase("manipulate", "move_to", {"offset_mm": offset}, done_to="holding",
                   done_from="manipulating", fail_to=("vertical_opening", "idle", "stopped"),
                   timeout_s=20.0)

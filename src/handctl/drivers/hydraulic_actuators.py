@@ -118,6 +118,12 @@ class HydraulicActuators:
         self.safe_state: SafeState = safe_state
         self.force_gain_m_s_per_n = force_gain_m_s_per_n
         self.position_gain_per_s = position_gain_per_s
+        #: read() waits for a sample newer than the last one returned (True) or takes a
+        #: drive's newest sample without waiting while it is younger than one of the
+        #: drive's sample periods (False: a control loop sampling streamed drives; waiting
+        #: for the next frame of every drive locked the loop's read to the nodes' frame
+        #: phase and took 4-7 ms of a 5-10 ms period)
+        self.wait_for_new = True
         bus = str(network.bus.spec)
         self.joints = tuple(drive_joint(joint, d.node, self.joint_limits[joint], bus)
                             for joint, d in drives.items())
@@ -188,7 +194,9 @@ class HydraulicActuators:
         for i, joint in enumerate(self._by_name):
             st = self._state[joint]
             try:
-                r = st.drive.read(max(0.0, deadline - time.monotonic()))
+                r = None if self.wait_for_new else _fresh(st.drive)
+                if r is None:
+                    r = st.drive.read(max(0.0, deadline - time.monotonic()))
             except TransportError:
                 raise
             except DriveError as exc:
@@ -301,3 +309,11 @@ class HydraulicActuators:
             if listener in st.drive.listeners:
                 st.drive.listeners.remove(listener)
         self.network.close()
+
+
+def _fresh(drive: HydraulicDrive) -> DriveReading | None:
+    """The drive's newest reading if it arrived within one sample period, else None."""
+    latest = drive.latest
+    if latest is None or time.monotonic() - latest.t_host_s > drive.settings.sample_period_s:
+        return None
+    return latest

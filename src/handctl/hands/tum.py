@@ -122,6 +122,8 @@ def build(profile: TumProfile, endpoints: Mapping[str, str] | None = None) -> Tu
                                    name=bus, safe_state=profile.safe_state,
                                    force_gain_m_s_per_n=profile.control.force_gain_m_s_per_n,
                                    position_gain_per_s=profile.control.position_gain_per_s)
+        # the daemon's loop samples the streamed drives: the newest estimate, no wait
+        group.wait_for_new = False
     except BaseException:
         network.close()
         raise

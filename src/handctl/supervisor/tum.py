@@ -229,7 +229,12 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
 
     # checking: one test per cycle ----------------------------------------------------------
     def enter_checking(self) -> None:
-        x = self._x().reshape(N_FINGERS, 3)
+        # a drive whose reading missed this cycle counts where it was last commanded (its
+        # NaN would end in a KinematicsError that latches the supervisor)
+        x = self._x()
+        for i in np.flatnonzero(~np.isfinite(x)):
+            x[i] = self.setpoint.get(DRIVES[i], float(self.neutral[i]))
+        x = x.reshape(N_FINGERS, 3)
         q = np.array([[a.flexion_rad, a.abduction_rad, a.middle_rad]
                       for a in (self.model.angles(x[k]) for k in range(N_FINGERS))])
         tips = np.array([self.model.tip(k, q[k]) for k in range(N_FINGERS)])
@@ -306,12 +311,15 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
     @guard
     def contact_lost(self) -> tuple[bool, dict[str, Any]]:
         f = self._forces().reshape(N_FINGERS, 3)
-        peak = np.nanmax(np.where(np.isnan(f), -np.inf, f), axis=1)
-        lost = bool(np.any(peak < self.params.contact_lost_force_n))
+        # a finger whose drives all missed this read is unknown, not lost (staleness is
+        # the fault part's: fault_hold); -inf here read as a slip and latched the safe state
+        known = ~np.all(np.isnan(f), axis=1)
+        peak = np.max(np.where(np.isnan(f), -np.inf, f), axis=1)
+        lost = bool(np.any(known & (peak < self.params.contact_lost_force_n)))
         ok = self.slip_watch.update(self.t_s, lost, self.params.slip_dwell_s)
         if ok:
             self.reason = self.outcome = f"slip: finger peak forces {np.round(peak, 2).tolist()} N"
-        return ok, {"peak_force_n": peak.tolist(),
+        return ok, {"peak_force_n": np.where(known, peak, np.nan).tolist(),
                     "lost_below_n": self.params.contact_lost_force_n}
 
     # manipulation ----------------------------------------------------------------------------

@@ -27,7 +27,7 @@ def test_every_profile_reads_into_the_one_shape() -> None:
     assert {n: j.unit for n, j in heidari.joints.items()} == {"thumb": 0, "index": 1}
     assert maestro.settings["channels"] == 6 and maestro.settings["device_number"] == 12
     tum = read_profile(CONFIGS / "tum.toml")
-    assert tum.bus_of_kind("can").settings["rate_hz"] == 200.0
+    assert tum.bus_of_kind("can").settings["rate_hz"] == 100.0
     assert tum.bus_of_kind("modbus").name in tum.buses
     assert sorted(j.unit for j in tum.joints_on(tum.bus_of_kind("can").name)) == list(
         range(1, 13))

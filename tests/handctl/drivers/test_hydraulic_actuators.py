@@ -112,7 +112,7 @@ def test_position_and_velocity_setpoints(bench):
     act, plants = bench.act, bench.station.plants
     bench.step(2)
     act.command({"f1_basic_2": Setpoint(position=0.004), "f1_middle": Setpoint(velocity=0.004)})
-    bench.step(300)
+    bench.step(round(1.5 / bench.period))   # 1.5 s whatever the profile's rate
     s = act.read(time.monotonic() + 0.5)
     print(f"\nposition 4 mm: estimate {s.value('f1_basic_2', 'position') * 1e3:.3f} mm, "
           f"true {plants[2].x_f_m * 1e3:.3f} mm; rack at 4 mm/s: {plants[3].v_a_m_s * 1e3:.2f}")

@@ -38,7 +38,7 @@ MISTAKES = [
      ["unknown key 'colour'", "loop_rate_hz"]),
     ("heidari", "baud = 115200", "baud = 115200\nparity = \"E\"", "bus.maestro.parity",
      ["unknown key 'parity'", "serial_timeout_s"]),
-    ("tum", "rate_hz = 200.0   ", "rate_hz = 200.0\nfd = true\n#", "bus.can.fd",
+    ("tum", "rate_hz = 100.0   ", "rate_hz = 100.0\nfd = true\n#", "bus.can.fd",
      ["unknown key 'fd'", "bitrate_bps"]),
     # wrong types: the value and what is allowed
     ("ruth", "id = 3", "id = \"three\"", "joint.tendon.id",
