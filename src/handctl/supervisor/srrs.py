@@ -108,7 +108,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         self.rotated_rad = 0.0
 
     def _request_rotate(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
-        if self.state != "holding" or self.held is None:
+        if self.resting_state != "holding" or self.held is None:
             raise RequestError("rotate", None, f"no object is held (state {self.state})")
         axis = np.asarray(values["axis"], dtype=float)
         norm = float(np.linalg.norm(axis))
@@ -197,7 +197,9 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             s.reset()
         self.in_contact = [False, False, False]
 
-    resume_closing = enter_closing
+    def resume_closing(self) -> None:
+        self.anchor(*FINGERS)
+        self.carry(*self.stalls)   # contacts found before the hold stay found
 
     def act_closing(self) -> dict[str, Setpoint]:
         p = self.params
@@ -282,8 +284,17 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
         t = self.task
         return (t is None or self.cycle_index >= t.cycles), {"cycle": self.cycle_index}
 
+    def resume_checking(self) -> None:
+        """After a hold: keep the grasp found before it (a read that missed a finger in
+        the thaw cycle would have made its contact angles NaN)."""
+        if self.held is None:
+            self.enter_checking()
+
     def enter_holding(self) -> None:
         self.slip_watch.reset()
+
+    def resume_holding(self) -> None:
+        self.carry(self.slip_watch)
 
     def act_holding(self) -> dict[str, Setpoint]:
         return self._squeeze()
@@ -322,7 +333,7 @@ class SrrsSupervisor(SequenceSupervisor[SrrsParams]):
             self.task = None
 
     def resume_rotating(self) -> None:
-        self.slip_watch.reset()
+        self.carry(self.slip_watch)
         if self.task is None or self.segment_complete:
             return
         path = self.task.paths[self.cycle_index] + self.offset_rad

@@ -107,7 +107,7 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
 
     def _request_move_to(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
         held = self.held
-        if self.state != "holding" or held is None or held.tip_forces_n is None:
+        if self.resting_state != "holding" or held is None or held.tip_forces_n is None:
             raise RequestError("move_to", None, f"no object is held (state {self.state})")
         if "offset_mm" not in values:
             raise RequestError("move_to", "offset_mm", "required parameter missing")
@@ -183,7 +183,9 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
         self.in_contact = [False] * N_FINGERS
         self.floor_n = np.full(len(DRIVES), np.inf)
 
-    resume_vertical_closing = enter_vertical_closing
+    def resume_vertical_closing(self) -> None:
+        self.anchor(*DRIVES)
+        self.carry(*self.touch)    # fingers found in contact before the hold stay so
 
     def act_vertical_closing(self) -> dict[str, Setpoint]:
         moving = tuple(i for k in range(N_FINGERS) if not self.in_contact[k]
@@ -292,8 +294,16 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
         return bad, (c.as_dict() if c else {})
 
     # holding: force control on the oil-model estimates ---------------------------------------
+    def resume_checking(self) -> None:
+        """After a hold: keep the grasp found before it."""
+        if self.held is None:
+            self.enter_checking()
+
     def enter_holding(self) -> None:
         self.slip_watch.reset()
+
+    def resume_holding(self) -> None:
+        self.carry(self.slip_watch)
 
     def _hold_forces(self) -> dict[str, Setpoint]:
         assert self.held is not None and self.held.piston_forces_n is not None
@@ -336,6 +346,11 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
             held = np.concatenate([self.model.positions(*q) for q in self.held.q])
             if np.all(np.isfinite(now)):
                 self.move_base = now - held
+
+    def resume_manipulating(self) -> None:
+        """After a hold: the path goes on from its step, relative to the same base (the
+        entry hook restarted it at step 0, sending the pistons back along it)."""
+        self.carry(self.slip_watch)
 
     @property
     def manipulate_timeout_s(self) -> float:

@@ -223,3 +223,30 @@ def test_a_read_that_misses_a_finger_does_not_end_the_closing(rig):
     feed.run(sup, 2000, plant, until=lambda: sup.state == "holding")   # the reads come back
     assert sup.state == "holding", sup.status()["status"]
     assert np.all(np.isfinite(sup.held.contact_rad))
+
+
+def test_a_hold_during_the_check_resumes_with_the_grasp_found_before_it(rig):
+    """As RUTH's (found by the soak): a thaw into checking on a cycle whose read missed a
+    finger rebuilt the grasp from a NaN contact angle."""
+    from handctl.actuator import Fault
+
+    sup, feed, plant, _ = rig
+    feed.step(sup, plant)
+    sup.request("grasp", {"object_mass_kg": 0.1})
+    feed.run(sup, 2000, plant, until=lambda: sup.state == "checking")
+    assert sup.state == "checking" and sup.held is not None
+    contact = sup.held.contact_rad.copy()
+    feed.lateness_s = 0.06
+    feed.step(sup, plant)
+    feed.lateness_s = 0.0
+    assert sup.top == "fault_hold"
+    k = feed.i("finger2")
+    saved = feed.position[k]
+    feed.position[k] = math.nan
+    feed.faults = [Fault("finger2", "timeout", "no reply")]
+    feed.run(sup, 100, until=lambda: sup.top == "active")
+    assert sup.state == "checking"
+    assert np.array_equal(sup.held.contact_rad, contact) and np.isfinite(contact).all()
+    feed.position[k], feed.faults = saved, []
+    feed.run(sup, 400, plant, until=lambda: sup.state == "holding")
+    assert sup.state == "holding", sup.status()["reason"]
