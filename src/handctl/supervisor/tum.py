@@ -42,11 +42,11 @@ from handctl.hands.tum_model import DRIVES, FINGER_NAMES, TumModel
 from handctl.supervisor.checks import StagedCheck
 from handctl.supervisor.params import FaultParams
 from handctl.supervisor.phases import HandSpec, guard
-from handctl.supervisor.requests import RequestError
 from handctl.supervisor.sequence import SequenceSupervisor
 from handctl.supervisor.signals import Debounce
 from handctl.supervisor.tum_chart import TumChart, TumParams
-from handctl.supervisor.tum_plan import TumHeld, TumMove, check_forces, plan_move
+from handctl.supervisor.tum_manipulating import ManipulatingPhase
+from handctl.supervisor.tum_plan import TumHeld, TumMove, check_forces
 
 N_FINGERS = len(FINGER_NAMES)
 
@@ -55,7 +55,7 @@ def _drives(k: int) -> tuple[str, str, str]:
     return DRIVES[3 * k], DRIVES[3 * k + 1], DRIVES[3 * k + 2]
 
 
-class TumSupervisor(SequenceSupervisor[TumParams]):
+class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
     """Supervisor of the TUM hand (twelve drives ``f1_basic_1`` .. ``f4_middle``)."""
 
     hand_name: ClassVar[str] = "tum"
@@ -104,27 +104,6 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
     def accept_grasp(self, plan: Any) -> None:
         self.mass_hint, self.f_min = plan
         self.held, self.move, self.outcome = None, None, ""
-
-    def _request_move_to(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
-        held = self.held
-        if self.resting_state != "holding" or held is None or held.tip_forces_n is None:
-            raise RequestError("move_to", None, f"no object is held (state {self.state})")
-        if "offset_mm" not in values:
-            raise RequestError("move_to", "offset_mm", "required parameter missing")
-        move = self._plan_move(held, np.asarray(values["offset_mm"], dtype=float) / 1e3)
-
-        def apply() -> None:
-            if self.state != "holding":
-                self._drop("move_to")
-                return
-            self.move = move
-            self.fire("move", {"offset_mm": list(values["offset_mm"]),
-                               "steps": len(move.positions) - 1}, "move_to requested")
-        return apply, {"steps": len(move.positions) - 1, "duration_s": move.duration_s,
-                       "max_piston_force_n": float(np.max(move.efforts))}
-
-    def _plan_move(self, held: TumHeld, offset: np.ndarray) -> TumMove:
-        return plan_move(self.model, self.hand, self.params, held, offset)
 
     # -- setpoints ---------------------------------------------------------------------------
     def _x(self) -> np.ndarray:
@@ -331,70 +310,6 @@ class TumSupervisor(SequenceSupervisor[TumParams]):
             self.reason = self.outcome = f"slip: finger peak forces {np.round(peak, 2).tolist()} N"
         return ok, {"peak_force_n": np.where(known, peak, np.nan).tolist(),
                     "lost_below_n": self.params.contact_lost_force_n}
-
-    # manipulation ----------------------------------------------------------------------------
-    def enter_manipulating(self) -> None:
-        self.slip_watch.reset()
-        self.path_index = 0
-        # The path's steps go out relative to where the hold has put the pistons (not as
-        # absolute IK results): through a finger's lever (~12) a 0.1 mm error of the
-        # oil-model x_F is ~1.2 mm at the tip, as much as the pads are pressed in; absolute
-        # targets let go of the object (lock-step: dropped in 3 of 3 runs).
-        self.move_base = np.zeros(len(DRIVES))
-        if self.held is not None:
-            now = self._x()
-            held = np.concatenate([self.model.positions(*q) for q in self.held.q])
-            if np.all(np.isfinite(now)):
-                self.move_base = now - held
-
-    def resume_manipulating(self) -> None:
-        """After a hold: the path goes on from its step, relative to the same base (the
-        entry hook restarted it at step 0, sending the pistons back along it)."""
-        self.carry(self.slip_watch)
-
-    @property
-    def manipulate_timeout_s(self) -> float:
-        """Planned duration plus the margin, s."""
-        return (self.move.duration_s if self.move else 0.0) + self.params.manipulate_margin_s
-
-    def act_manipulating(self) -> dict[str, Setpoint]:
-        mv = self.move
-        if mv is None:
-            return self._hold_forces()
-        per_step = self.params.path_step_m / self.params.manipulate_speed_m_s
-        due = min(len(mv.positions) - 1, int(self.in_phase_s() / per_step) + 1)
-        here = self._x() - self.move_base
-        while self.path_index < due and float(np.max(np.abs(
-                mv.positions[self.path_index + 1] - here))) <= self.params.max_lead_m:
-            self.path_index += 1   # the fingers follow: never run further ahead than that
-        x = mv.positions[self.path_index] + self.move_base
-        f = mv.efforts[self.path_index]
-        return {d: Setpoint(position=float(a), effort=float(b))
-                for d, a, b in zip(DRIVES, x, f, strict=True)}
-
-    @guard
-    def path_done(self) -> tuple[bool, dict[str, Any]]:
-        mv, held = self.move, self.held
-        if mv is None or held is None:
-            return True, {"plan": "discarded after a fault"}
-        # done once the last step has been commanded and the pistons have reached it, or
-        # have had manipulate_settle_s after the planned duration (a finger pressing on the
-        # object may stop short of a force-limited goal); the hold switched on as soon as
-        # the last step was sent ended the move ~40 % short (lock-step)
-        last = self.path_index == len(mv.positions) - 1
-        reached = float(np.max(np.abs(self._x() - self.move_base - mv.positions[-1]))) \
-            <= self.params.reach_tolerance_m
-        settled = self.in_phase_s() >= mv.duration_s + self.params.manipulate_settle_s
-        done = last and (reached or settled)
-        if done:
-            held.tips_m = held.tips_m + mv.offset_m
-            held.centre_m = held.centre_m + mv.offset_m
-            held.piston_forces_n = mv.efforts[-1].copy()
-            held.q = np.array([[a.flexion_rad, a.abduction_rad, a.middle_rad] for a in (
-                self.model.angles(mv.positions[-1][3 * k:3 * k + 3])
-                for k in range(N_FINGERS))])
-            self.move = None
-        return done, {"index": self.path_index, "steps": len(mv.positions) - 1}
 
     # opening ---------------------------------------------------------------------------------
     def enter_vertical_opening(self) -> None:
