@@ -213,8 +213,16 @@ class ProfileRig:
 
 
 def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = None,
-              daemon_args: tuple[str, ...] = ()) -> ProfileRig:
-    """Start the simulated hand (unless its bus is real) and the daemon, active."""
+              daemon_args: tuple[str, ...] = (), profile_window: bool = False
+              ) -> ProfileRig:
+    """Start the simulated hand (unless its bus is real) and the daemon, active.
+
+    ``profile_window``: the daemon keeps the profile's own reply window against the
+    simulator too (not :data:`SIM_HOST_LATENCY_MS`): on a lossy bus every lost byte
+    costs a whole reply window and the resync after it, and with 20 ms a streak of
+    losses kept every read from getting through for the supervisor's 0.25 s (measured
+    on srrs with 1 % dropped bytes: longest gap between good reads 222 ms with a 20 ms
+    window, 65 ms with the profile's 2 ms)."""
     kind, bus = KIND[profile]
     sim = None
     tmp.mkdir(parents=True, exist_ok=True)
@@ -224,7 +232,7 @@ def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = 
     else:
         sim = SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0)
         endpoints = sim.endpoints.buses
-        daemon_profile = simulator_profile(profile, tmp)
+        daemon_profile = profile if profile_window else simulator_profile(profile, tmp)
     record = tmp / f"{profile}-rec"
     try:
         for attempt in range(3):

@@ -32,7 +32,7 @@ def lossy(request: pytest.FixtureRequest, hil_target: Any,
     if hil_target.is_real("dynamixel") or hil_target.is_real("maestro"):
         pytest.skip("byte faults are the simulator's")
     r = start_rig(profile, tmp_path_factory.mktemp(f"{profile}-lossy"), hil_target,
-                  faults=LOSSY[profile])
+                  faults=LOSSY[profile], profile_window=True)
     try:
         yield r
     finally:
