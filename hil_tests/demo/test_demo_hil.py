@@ -147,15 +147,17 @@ def test_heidari_demo_is_open_loop_and_says_so(tmp_path: Path) -> None:
 
 @pytest.mark.backdoor("dynamixel")
 def test_a_servo_that_starts_overloaded_is_recovered_and_reported(tmp_path: Path) -> None:
-    """``--faults overload=tendon``: the tendon servo refuses torque until a reboot, so
+    """``--faults overheat=tendon`` (in the servo's Shutdown mask; an Overload is not, the
+    hands take it off so a held current-limited grasp keeps torque): the tendon servo
+    refuses torque until a reboot, so
     activation fails; the program recovers it (reboot, settings restored), activates
     again, runs the whole sequence, and the summary says what happened and how."""
-    summary = _run_demo_args("ruth", tmp_path / "ruth-overload", "--faults", "overload=tendon")
+    summary = _run_demo_args("ruth", tmp_path / "ruth-overheat", "--faults", "overheat=tendon")
     assert summary["ok"]
     note = next(n for n in summary["notes"] if n.startswith("activation failed"))
-    assert "servo 3" in note and "overload" in note
+    assert "servo 3" in note and "overheating" in note
     # the emergency stop that puts the hand in fault for `recover`, and the reboot after it
     fault = next(f for f in summary["faults"] if f["state"] == "daemon fault")
-    assert "tendon" in fault["handled"] and "rebooted (overload)" in fault["handled"]
+    assert "tendon" in fault["handled"] and "rebooted (overheating)" in fault["handled"]
     assert summary["lifecycle"] == "active"
     assert [p["name"] for p in summary["phases"]] == ["grasp", "manipulate", "release"]

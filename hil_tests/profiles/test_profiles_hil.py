@@ -111,7 +111,7 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
     compliant pads: 3.7°
     in lock-step, more when the loop misses cycles on a loaded machine); tum moves it
     2 mm up (towards the palm): the achieved z offset between -2.5 and -0.2 mm, sideways
-    within 1.5 mm (measured -0.4 to -1.5 mm: the move is open loop in the object's
+    within 2 mm (measured -0.4 to -1.5 mm: the move is open loop in the object's
     position; the pads' compliance and the object's sag on them when the hold's force
     control takes over). Every profile: not dropped while
     held, released at the end.
@@ -155,10 +155,10 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
         t = rig.truth()
         moved = (np.array(t["object"]["position_m"]) - x0) * 1e3
         assert not t["object"]["dropped"] and len({c["finger"] for c in t["contacts"]}) == 4
-        # towards the palm, not past the command by more than 0.5 mm, sideways < 1.5 mm
+        # towards the palm, not past the command by more than 0.5 mm, sideways < 2 mm
         # (as test_tum_lockstep.py: measured -0.4 to -1.5 mm; open loop in the object's
         # position, the pads' compliance and the object's sag on them)
-        assert -2.5 < moved[2] < -0.2 and np.linalg.norm(moved[:2]) < 1.5, moved
+        assert -2.5 < moved[2] < -0.2 and np.linalg.norm(moved[:2]) < 2.0, moved
     elif p == "heidari":
         # the gripper's object is a fixed cylinder (the world does not move it): the
         # ground truth of the open-loop grasp is that both fingers press on it

@@ -26,9 +26,10 @@ MOVE_MM = np.array([0.0, 0.0, -2.0])
 #: back ~0.5 mm on its tangential pads when the hold's force control takes over. The move
 #: is open loop in the object's position: nothing on the hand measures it.
 MOVE_RANGE_MM = (-2.5, -0.2)
-#: sideways the object stays within this of where it was (measured 0.1-1.1 mm: the tips
-#: do not all lag the path alike)
-SIDEWAYS_MM = 1.5
+#: sideways the object stays within this of where it was (measured 0.1-1.73 mm over ~15
+#: runs: the tips do not all lag the path alike, and the runs are not bit-identical — the
+#: drive nodes and the host meet through the slcan pty's threads; the demo allows 2 mm)
+SIDEWAYS_MM = 2.0
 
 
 @pytest.fixture
