@@ -43,7 +43,7 @@ import numpy as np
 
 from handctl.daemon.client import ApiError, DaemonClient
 from handctl.daemon.telemetry import read_recording
-from handctl.demo.session import ChildFailed, DaemonProcess, SimulatedHandProcess
+from handctl.demo.session import DaemonProcess, SimulatedHandProcess
 
 
 def rss_mb(pid: int | None) -> float:
@@ -66,20 +66,10 @@ def hand_session(profile: str, tmp: Path, *, faults: str | None = None,
                  ) -> Iterator[tuple[SimulatedHandProcess, DaemonProcess]]:
     """The simulated hand and the daemon (active, recording into ``tmp/rec``)."""
     with SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0) as sim:
-        for attempt in range(3):
-            try:
-                daemon = DaemonProcess.start(profile, sim.endpoints, socket=tmp / "d.sock",
-                                             record_dir=tmp / "rec",
-                                             extra_args=("--log-level", "error",
-                                                         *daemon_args),
-                                             ready_timeout_s=90.0)
-                break
-            except ChildFailed:
-                # on a loaded machine one write of the activation may miss its reply
-                # window (the daemon refuses to start): start it again
-                if attempt == 2:
-                    raise
-                time.sleep(1.0)
+        daemon = DaemonProcess.start(profile, sim.endpoints, socket=tmp / "d.sock",
+                                     record_dir=tmp / "rec",
+                                     extra_args=("--log-level", "error", *daemon_args),
+                                     ready_timeout_s=90.0, launches=3)
         with daemon:
             yield sim, daemon
 

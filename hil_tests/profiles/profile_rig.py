@@ -36,7 +36,6 @@ import tomlkit
 from handctl.daemon.client import ApiError, DaemonClient
 from handctl.daemon.telemetry import read_recording
 from handctl.demo.session import (
-    ChildFailed,
     DaemonProcess,
     SimulatedHandProcess,
     resolve_profile,
@@ -235,19 +234,10 @@ def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = 
         daemon_profile = profile if profile_window else simulator_profile(profile, tmp)
     record = tmp / f"{profile}-rec"
     try:
-        for attempt in range(3):
-            try:
-                daemon = DaemonProcess.start(daemon_profile, endpoints,
-                                             socket=tmp / f"{profile}.sock", record_dir=record,
-                                             extra_args=("--flush", "0.2", *daemon_args),
-                                             ready_timeout_s=90.0)
-                break
-            except ChildFailed:
-                # on a loaded machine one write of the activation may miss its reply
-                # window (enable is refused, the daemon exits): start it again
-                if attempt == 2:
-                    raise
-                time.sleep(1.0)
+        daemon = DaemonProcess.start(daemon_profile, endpoints,
+                                     socket=tmp / f"{profile}.sock", record_dir=record,
+                                     extra_args=("--flush", "0.2", *daemon_args),
+                                     ready_timeout_s=90.0, launches=3)
     except BaseException:
         if sim is not None:
             sim.stop()

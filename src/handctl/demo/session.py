@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import json
 import signal
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -192,19 +193,31 @@ class DaemonProcess:
     @classmethod
     def start(cls, profile: str | Path, endpoints: HandEndpoints | Mapping[str, str],
               socket: Path, record_dir: Path | None, extra_args: Sequence[str] = (),
-              *, activate: bool = True, ready_timeout_s: float = 30.0) -> DaemonProcess:
+              *, activate: bool = True, ready_timeout_s: float = 30.0,
+              launches: int = 1) -> DaemonProcess:
         """Start the daemon and wait for its READY line (hand configured), then, when
         ``activate``, :meth:`activate` it (through the API, with a retry after a
-        timeout); returns the running process. :meth:`client` talks to it."""
-        daemon = cls(profile, endpoints, socket, record_dir, extra_args, activate=False)
-        daemon.launch(ready_timeout_s)
-        if activate:
+        timeout); returns the running process. :meth:`client` talks to it.
+
+        ``launches`` > 1: a daemon that fails to come up (on a loaded machine one write
+        of the configuration or activation may miss its reply window and the daemon
+        refuses to start) is started again, 1 s later, up to that many times in all."""
+        for attempt in range(1, launches + 1):
+            daemon = cls(profile, endpoints, socket, record_dir, extra_args, activate=False)
             try:
-                daemon.activate()
+                daemon.launch(ready_timeout_s)
+                if activate:
+                    daemon.activate()
+                return daemon
+            except ChildFailed:
+                daemon.stop()
+                if attempt == launches:
+                    raise
+                time.sleep(1.0)
             except BaseException:
                 daemon.stop()
                 raise
-        return daemon
+        raise AssertionError("unreachable")
 
     def activate(self, attempts: int = 3) -> dict[str, Any]:
         """``activate`` through the API; a device that did not answer in time (one reply

@@ -79,6 +79,16 @@ class Feed:
             plant(d)
         return d
 
+    def late_step(self, sup: Any, plant: Callable[[Decision], None] | None = None,
+                  lateness_s: float = 0.06) -> Decision:
+        """One cycle that starts ``lateness_s`` late (past ``late_hold_s``: the monitor's
+        transient hold), the next ones on time again."""
+        self.lateness_s = lateness_s
+        try:
+            return self.step(sup, plant)
+        finally:
+            self.lateness_s = 0.0
+
     def run(self, sup: Any, steps: int, plant: Callable[[Decision], None] | None = None,
             until: Callable[[], bool] | None = None) -> Decision:
         """Step ``steps`` times (or until ``until()``); returns the last decision."""

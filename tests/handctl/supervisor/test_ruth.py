@@ -543,9 +543,7 @@ def test_a_request_accepted_just_before_a_transient_hold_waits_for_it(rig):
     to_holding(sup, feed, plant)
     x, y, phi = MODEL.pose(START["palm_left"], START["palm_right"])
     sup.request("move_to", {"pose": [x + 3.0, y + 3.0, math.degrees(phi)]})
-    feed.lateness_s = 0.06          # the next cycle is late: the monitor holds first
-    feed.step(sup, plant)
-    feed.lateness_s = 0.0
+    feed.late_step(sup, plant)      # the next cycle is late: the monitor holds first
     assert sup.top == "fault_hold"
     assert any("move_to waits" in e.message for e in feed.events("request"))
     feed.run(sup, 200, plant, until=lambda: sup.state == "manipulating")
@@ -562,9 +560,7 @@ def test_a_waiting_request_is_dropped_by_stop_or_by_the_safe_state(rig):
     pose = {"pose": [x + 3.0, y + 3.0, math.degrees(phi)]}
 
     def late_step():  # the next cycle is late: the monitor holds before the request applies
-        feed.lateness_s = 0.06
-        feed.step(sup, plant)
-        feed.lateness_s = 0.0
+        feed.late_step(sup, plant)
         assert sup.top == "fault_hold"
 
     sup.request("move_to", pose)
@@ -596,9 +592,7 @@ def test_a_hold_during_the_check_resumes_with_the_grasp_found_before_it(rig):
     feed.run(sup, 2000, plant, until=lambda: sup.state == "checking")
     assert sup.state == "checking" and sup.grasp is not None
     goal = sup.grasp.goal_rad
-    feed.lateness_s = 0.06
-    feed.step(sup, plant)
-    feed.lateness_s = 0.0
+    feed.late_step(sup, plant)
     assert sup.top == "fault_hold"
     k = feed.i("tendon")
     saved = feed.position[k]
@@ -618,16 +612,12 @@ def test_requests_sent_during_a_transient_hold_are_taken_and_wait_for_it(rig):
     object is held", and tools/soak_hands.py counted a failed cycle)."""
     sup, feed, plant = rig
     feed.step(sup, plant)
-    feed.lateness_s = 0.06
-    feed.step(sup, plant)
-    feed.lateness_s = 0.0
+    feed.late_step(sup, plant)
     assert sup.top == "fault_hold" and sup.resting_state == "idle"
     assert sup.request("grasp", {})["accepted"]
     feed.run(sup, 2000, plant, until=lambda: sup.state == "holding")
     assert sup.state == "holding"
-    feed.lateness_s = 0.06
-    feed.step(sup, plant)
-    feed.lateness_s = 0.0
+    feed.late_step(sup, plant)
     x, y, phi = MODEL.pose(START["palm_left"], START["palm_right"])
     assert sup.request("move_to", {"pose": [x + 3.0, y + 3.0, math.degrees(phi)]})["accepted"]
     feed.run(sup, 200, plant, until=lambda: sup.state == "manipulating")

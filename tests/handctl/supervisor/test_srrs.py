@@ -236,9 +236,7 @@ def test_a_hold_during_the_check_resumes_with_the_grasp_found_before_it(rig):
     feed.run(sup, 2000, plant, until=lambda: sup.state == "checking")
     assert sup.state == "checking" and sup.held is not None
     contact = sup.held.contact_rad.copy()
-    feed.lateness_s = 0.06
-    feed.step(sup, plant)
-    feed.lateness_s = 0.0
+    feed.late_step(sup, plant)
     assert sup.top == "fault_hold"
     k = feed.i("finger2")
     saved = feed.position[k]
