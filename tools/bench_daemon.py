@@ -109,7 +109,21 @@ def summarise_recording(path: Path, t_from: float, t_to: float) -> dict[str, Any
     stages = {k: statistics.fmean(v) if (v := [m["stages_s"][k] for m in states
                                                  if k in m["stages_s"]]) else None
               for k in ("read", "estimate", "step", "write")}
+    # Where a missed cycle's time went: per stage, the mean and max over the
+    # missed cycles, and how often each stage was the longest (what to cut next)
+    miss_states = [m for m in states if m["missed"]]
+    missed_stages: dict[str, Any] = {}
+    for k in ("read", "estimate", "step", "write"):
+        v = [m["stages_s"][k] for m in miss_states if k in m["stages_s"]]
+        if v:
+            missed_stages[k] = {"mean_ms": statistics.fmean(v) * 1e3, "max_ms": max(v) * 1e3,
+                                "longest": sum(1 for m in miss_states if k in m["stages_s"]
+                                               and m["stages_s"][k] == max(m["stages_s"].values()))}
+    missed_late = [m["lateness_s"] * 1e3 for m in miss_states]
     return {"cycles": len(states), "slots": len(states) + skipped,
+            "missed_cycles": {"n": len(miss_states), "stages": missed_stages,
+                              "lateness_ms_mean": statistics.fmean(missed_late)
+                              if missed_late else None},
             "achieved_rate_hz": len(states) / (t_to - t_from),
             "miss_fraction": missed / len(states) if states else None,
             "skipped_slots": skipped,

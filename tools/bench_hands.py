@@ -229,7 +229,8 @@ def bench_profile(profile: str, seconds: float, rtt_n: int, estops: int) -> dict
         t0, t1 = loop.pop("span")
         rec = summarise_recording(recs[0], t0, t1) if recs else {}
     rec_out = {"recorded_cycles": rec.get("cycles"), "lateness_ms": rec.get("lateness_ms"),
-               "stage_mean_ms": rec.get("stage_mean_ms")}
+               "stage_mean_ms": rec.get("stage_mean_ms"),
+               "missed_cycles": rec.get("missed_cycles")}
     return {"loop": {**loop, **rec_out, "limited_by": limited_by(loop, rec)},
             "status_rtt_ms": rtt, "estop_ms": estop, "final_state": state[:2]}
 

@@ -39,7 +39,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -89,6 +89,9 @@ class ControlLoop:
         self.stats = LoopStats(settings.period_s)
         self.plant: Plant | None = None
         self.supervisor: Supervisor | None = None
+        #: the supervisor's slow computations (grasp checks: solver calls of 1-14 ms)
+        #: run here, off the loop thread; one thread, so they run in order
+        self.worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="slow-work")
         self.device_watchdog: dict[str, float | None] = {}
         self.ops: Operations = Operations(self)
         self._inbox: queue.SimpleQueue[_Inbox] = queue.SimpleQueue()
@@ -174,6 +177,7 @@ class ControlLoop:
                     paused = True
             state = self.lifecycle.state
             if state is State.FINALIZED:
+                self.worker.shutdown(wait=False, cancel_futures=True)
                 for r in requests:
                     r.future.set_exception(RuntimeError("daemon shut down"))
                 if self._activation is not None:

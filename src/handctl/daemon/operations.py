@@ -103,12 +103,18 @@ class Operations:
     def _supervisor(self, hand: Any) -> Any:
         """A new supervisor for ``hand``; one that refuses the hand is a config error."""
         try:
-            return self.loop.build_supervisor(hand)
+            supervisor = self.loop.build_supervisor(hand)
         except HandctlError:
             raise
         except Exception as exc:
             raise ConfigError(f"supervisor of hand {getattr(hand, 'name', '?')}", "",
                               f"{type(exc).__name__}: {exc}") from exc
+        # optional hook (a --supervisor MODULE:CALLABLE need not have it): the
+        # supervisor's slow computations go to the loop's worker thread
+        use_worker = getattr(supervisor, "use_worker", None)
+        if callable(use_worker):
+            use_worker(self.loop.worker)
+        return supervisor
 
     def _verify(self, plant: Plant, what: str) -> None:
         """Every group's ``verify`` must come back clean within ``settle_s``: a bus just

@@ -241,7 +241,7 @@ class RuthSupervisor(SequenceSupervisor[RuthParams]):
     def act_checking(self) -> dict[str, Setpoint]:
         assert self.grasp is not None
         if self.in_phase_s() > 0.0:  # one test per cycle, none in the entry cycle
-            self.grasp.check.advance()
+            self.grasp.check.advance(self.worker)
         return {**self._squeeze(), **self._palm_hold()}
 
     @guard

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Executor
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 from statemachine import StateChart
@@ -72,6 +73,8 @@ class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
         self.hand = hand
         self.params = params
         self.faults = faults or FaultParams()
+        #: where the grasp checks' solver calls run (``use_worker``); None: in step()
+        self.worker: Executor | None = None
         self.monitor = Monitor(hand.joints, self.faults)
         self.index = {name: i for i, name in enumerate(hand.joint_names)}
         self.joint = {j.name: j for j in hand.joints}
@@ -132,6 +135,12 @@ class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
         self._described = {"params": describe(self.params), "faults": describe(self.faults)}
 
     # -- the daemon's view ------------------------------------------------------------------
+    def use_worker(self, worker: Executor | None) -> None:
+        """Run the grasp checks' solver calls on ``worker`` (the daemon's one-thread
+        executor) instead of inside :meth:`step`: they cost milliseconds each, a
+        200 Hz cycle has 5 (see :mod:`handctl.supervisor.checks`)."""
+        self.worker = worker
+
     def step(self, obs: Observation) -> Decision:
         """One control cycle; a bug inside latches the safe state instead of raising."""
         if self._broken:

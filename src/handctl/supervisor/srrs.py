@@ -211,7 +211,7 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
     def act_checking(self) -> dict[str, Setpoint]:
         assert self.held is not None
         if self.in_phase_s() > 0.0:  # one test per cycle, none in the entry cycle
-            self.held.check.advance()
+            self.held.check.advance(self.worker)
         return self._squeeze()
 
     @guard

@@ -256,7 +256,7 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
     def act_checking(self) -> dict[str, Setpoint]:
         assert self.held is not None
         if self.in_phase_s() > 0.0:  # one test per cycle, none in the entry cycle
-            self.held.check.advance()
+            self.held.check.advance(self.worker)
         return {d: Setpoint(position=self.setpoint[d]) for d in DRIVES if d in self.setpoint}
 
     @guard
