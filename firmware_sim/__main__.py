@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import signal
 import sys
 import threading
@@ -46,6 +47,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see --help)\n")
 
 
+def _priority(text: str) -> int:
+    """A SCHED_FIFO priority 1-99, or 0 for the normal scheduler."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"{text!r} is not 0 (off) or a priority 1-99")
+    return value
+
+
 class Running(Protocol):
     """What a simulator's ``start`` returns."""
 
@@ -67,8 +79,21 @@ def main(argv: list[str] | None = None) -> int:
         if wanted == [name]:
             modules[name] = importlib.import_module(modname)
             modules[name].add_arguments(p)
+        p.add_argument("--rt-priority", type=_priority, default=0,
+                       metavar="N", help="run every thread of the simulator under "
+                       "SCHED_FIFO at N (0 = the normal scheduler, the default); it stands "
+                       "in for the devices' own microcontrollers, which never wait for the "
+                       "host's CPU")
     args = parser.parse_args(argv)
     module = modules[args.name]
+    if args.rt_priority:
+        # Before any thread starts: Linux threads inherit the creator's policy. The same
+        # call as handctl.daemon.realtime (the import rule keeps the two packages apart).
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+        except (OSError, AttributeError) as exc:
+            print(f"firmware_sim {args.name}: --rt-priority {args.rt_priority}: not "
+                  f"available ({exc}); running under the normal scheduler", file=sys.stderr)
     # Device replies are computed in a port's reader thread and paced out by
     # its writer thread; with CPython's default 5 ms GIL switch interval the
     # writer could wait milliseconds for a servo whose reply is due in 500 µs.

@@ -1,11 +1,13 @@
 """Benchmark every hand through the daemon with its simulator running; prints one JSON object.
 
     .venv/bin/python tools/bench_hands.py [--profiles ruth,srrs,heidari,tum] [--seconds 20]
-                                          [--rtt 200] [--estops 5]
+                                          [--rtt 200] [--estops 5] [--rt-priority 50]
 
 Per profile: the simulated hand (``python -m firmware_sim hand``, wire timing on)
 and ``handctl daemon`` (the profile's rate, recording), each its own process
-(:func:`soak_hands.hand_session`). Figures:
+(:func:`soak_hands.hand_session`), scheduled as ``handctl demo`` runs them (the
+daemon's loop and bus threads under SCHED_FIFO ``--rt-priority``, the simulator
+one below; ``loop.scheduling`` says what each got). Figures:
 
 * ``loop``: while grasp/release cycles run for ``--seconds``: the achieved loop
   rate and deadline-miss fraction from the daemon's counters (exact), start
@@ -212,15 +214,17 @@ def limited_by(loop: dict[str, Any], rec: dict[str, Any]) -> str:
     return f"the {name} stage: {worst:.2f} ms mean of the {period_ms:.1f} ms period"
 
 
-def bench_profile(profile: str, seconds: float, rtt_n: int, estops: int) -> dict[str, Any]:
+def bench_profile(profile: str, seconds: float, rtt_n: int, estops: int,
+                  rt_priority: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix=f"handctl-bench-{profile}-") as tmp_s:
         tmp = Path(tmp_s)
-        with hand_session(profile, tmp) as (sim, daemon):
+        with hand_session(profile, tmp, rt_priority=rt_priority) as (sim, daemon):
             c = daemon.client(timeout_s=30.0)
             rate = float(daemon.ready["rate_hz"])
             pids = {"daemon": daemon.child.pid, "simulator": sim.child.pid}
             wait_for(c, lambda s: s == "idle", 30.0)
             loop = loop_phase(c, pids, seconds, rate)
+            loop["scheduling"] = c.call("status", {"sections": ["loop"]})["loop"]["scheduling"]
             rtt = status_rtt(c, rtt_n)
             estop = estop_phase(c, sim.backdoor(), profile, estops)
             state = state_of(c)
@@ -236,7 +240,8 @@ def bench_profile(profile: str, seconds: float, rtt_n: int, estops: int) -> dict
 
 
 def main(argv: list[str] | None = None) -> int:
-    from handctl.cli_support import ArgumentParser, positive_float, positive_int
+    from handctl.cli_support import ArgumentParser, int_range, positive_float, positive_int
+    from handctl.daemon.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
 
     ap = ArgumentParser(prog="bench_hands", description=__doc__.split("\n\n")[0])
     ap.add_argument("--profiles", default=",".join(PROFILES),
@@ -244,6 +249,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=positive_float, default=20.0)
     ap.add_argument("--rtt", type=positive_int, default=200, help="status round trips")
     ap.add_argument("--estops", type=positive_int, default=5)
+    ap.add_argument("--rt-priority", type=int_range(0, 99), default=DEFAULT_RT_PRIORITY,
+                    metavar="N", help="the daemon's SCHED_FIFO priority as handctl demo "
+                    f"runs it, the simulator's one below (default {DEFAULT_RT_PRIORITY}; "
+                    "0: both on the normal scheduler)")
     ap.add_argument("--threads", action="store_true",
                     help="name the children's threads in the OS (tools/profiling) so "
                          "thread_cpu_us_per_cycle is per Python thread")
@@ -262,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     for p in names:
         t = time.monotonic()
         try:
-            out["profiles"][p] = bench_profile(p, args.seconds, args.rtt, args.estops)
+            out["profiles"][p] = bench_profile(p, args.seconds, args.rtt, args.estops,
+                                               args.rt_priority)
         except Exception as exc:  # one profile's failure is a result, not the end of the run
             out["profiles"][p] = {"error": f"{type(exc).__name__}: {exc}"[:500]}
         out["profiles"][p]["wall_s"] = time.monotonic() - t

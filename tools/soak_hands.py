@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from handctl.daemon.client import ApiError, DaemonClient
+from handctl.daemon.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
 from handctl.daemon.telemetry import read_recording
 from handctl.demo.session import DaemonProcess, SimulatedHandProcess
 
@@ -62,13 +63,18 @@ def pct(xs: list[float] | np.ndarray, q: float) -> float | None:
 
 @contextlib.contextmanager
 def hand_session(profile: str, tmp: Path, *, faults: str | None = None,
-                 daemon_args: tuple[str, ...] = ()
+                 daemon_args: tuple[str, ...] = (), rt_priority: int = DEFAULT_RT_PRIORITY
                  ) -> Iterator[tuple[SimulatedHandProcess, DaemonProcess]]:
-    """The simulated hand and the daemon (active, recording into ``tmp/rec``)."""
-    with SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0) as sim:
+    """The simulated hand and the daemon (active, recording into ``tmp/rec``); as
+    ``handctl demo`` runs them: the daemon's loop and bus threads under SCHED_FIFO
+    ``rt_priority``, the simulator's one below (0: both normal)."""
+    with SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0,
+                                    rt_priority=max(rt_priority - 1, 0)) as sim:
         daemon = DaemonProcess.start(profile, sim.endpoints, socket=tmp / "d.sock",
                                      record_dir=tmp / "rec",
-                                     extra_args=("--log-level", "error", *daemon_args),
+                                     extra_args=("--log-level", "error",
+                                                 "--rt-priority", str(rt_priority),
+                                                 *daemon_args),
                                      ready_timeout_s=90.0, launches=3)
         with daemon:
             yield sim, daemon

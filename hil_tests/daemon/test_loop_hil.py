@@ -121,3 +121,30 @@ def test_a_subscriber_that_never_reads_does_not_delay_the_loop(make_daemon_proce
         assert good.notifications
     finally:
         slow.close()
+
+
+def _fifo_threads(pid: int) -> int:
+    """Threads of process ``pid`` under SCHED_FIFO (field 41 of /proc/PID/task/TID/stat)."""
+    n = 0
+    for task in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(FileNotFoundError):
+            with open(f"/proc/{pid}/task/{task}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            n += fields[38] == str(os.SCHED_FIFO)  # fields[0] is field 3 (state)
+    return n
+
+
+def test_loop_and_bus_threads_report_the_scheduling_they_run_under(make_daemon_process
+                                                                   ) -> None:
+    # handctl daemon asks for SCHED_FIFO 50 for its loop and bus threads (default
+    # --rt-priority); whether it got it depends on the machine's privileges: status must
+    # say which, and the process's threads must match what status says
+    d = make_daemon_process()
+    sched = d.client().call("status", {"sections": ["loop"]})["loop"]["scheduling"]
+    assert set(sched) == {"control-loop", "bus-dxl"}, sched
+    fifo = _fifo_threads(d.proc.pid)
+    if all(v == "fifo 50" for v in sched.values()):
+        assert fifo >= 2, (sched, fifo)  # both, plus any thread they started
+    else:
+        assert all(v.startswith("normal (SCHED_FIFO 50 refused") for v in sched.values())
+        assert fifo == 0, (sched, fifo)

@@ -16,6 +16,7 @@ safe state, buses closed, recording finished, exit 0. See docs/daemon.md.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import signal
 import stat
@@ -117,6 +118,7 @@ def _hand_key(text: str) -> str:
 
 def build_parser(prog: str) -> ArgumentParser:
     from handctl.daemon.client import default_socket
+    from handctl.daemon.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
 
     p = ArgumentParser(prog=prog, description="Run the control daemon for one hand "
                        "(lifecycle, fixed-rate loop, JSON-RPC API, MCAP telemetry).")
@@ -151,6 +153,10 @@ def build_parser(prog: str) -> ArgumentParser:
                         "ticks are coalesced and its requests not read (default 256)")
     p.add_argument("--rate", type=RATE_HZ, default=None, metavar="HZ",
                    help="loop rate, 0.1..2000 Hz (default: the profile's)")
+    p.add_argument("--rt-priority", type=int_range(0, 99), default=DEFAULT_RT_PRIORITY,
+                   metavar="N", help="SCHED_FIFO priority of the loop and bus threads, 0 "
+                   f"= the normal scheduler (default {DEFAULT_RT_PRIORITY}; without the "
+                   "privilege the daemon warns and runs them normally)")
     p.add_argument("--device-watchdog", type=WATCHDOG_S, default=0.25, metavar="S",
                    help="device-side deadman armed at activation (default 0.25 s)")
     p.add_argument("--stale-fault", type=WATCHDOG_S, default=0.5, metavar="S",
@@ -217,6 +223,7 @@ def main(argv: list[str], prog: str = "handctl daemon", *, module: Any = None) -
         config = DaemonConfig(profile=args.profile, socket=args.socket or default_socket(),
                               endpoints=args.endpoints, record=record,
                               activate=args.activate, rate_hz=args.rate,
+                              rt_priority=args.rt_priority,
                               device_watchdog_s=args.device_watchdog,
                               stale_fault_s=args.stale_fault, supervisor=args.supervisor,
                               client_buffer_bytes=args.client_buffer_kb * 1024,
@@ -229,6 +236,14 @@ def main(argv: list[str], prog: str = "handctl daemon", *, module: Any = None) -
         signal.signal(signal.SIGTERM, on_signal)
         signal.signal(signal.SIGINT, on_signal)
         ready = daemon.start()
+        # Everything built so far (modules, profile, maps, the supervisor) lives as long
+        # as the process: move it out of the collector's reach. A full collection walked
+        # all of it and stopped every thread for 12-15 ms (gen 2, once per ~8 s run) —
+        # three cycles at 200 Hz; after the freeze the collector sees only what the loop
+        # allocates. Only here, in the daemon's own process (an in-process test daemon
+        # must not freeze its test runner's objects).
+        gc.collect()
+        gc.freeze()
         print("READY " + json.dumps(ready), flush=True)
         daemon.wait()
         return 0

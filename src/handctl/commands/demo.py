@@ -28,7 +28,15 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from handctl.cli_support import ArgumentParser, add_json_flag, output_dir, print_json, run
+from handctl.cli_support import (
+    ArgumentParser,
+    add_json_flag,
+    int_range,
+    output_dir,
+    print_json,
+    run,
+)
+from handctl.daemon.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
 
 PROFILES = ("ruth", "srrs", "heidari", "tum")
 
@@ -47,6 +55,11 @@ def build_parser(prog: str) -> ArgumentParser:
                         "box:40x40x40mm; default: the hand's own)")
     p.add_argument("--faults", default=None, metavar="SPEC",
                    help="faults injected in the simulated hand (docs/simulated_hands.md)")
+    p.add_argument("--rt-priority", type=int_range(0, 99), default=DEFAULT_RT_PRIORITY,
+                   metavar="N", help="SCHED_FIFO priority of the daemon's loop and bus "
+                   "threads, the simulator's one below it; 0 = the normal scheduler "
+                   f"(default {DEFAULT_RT_PRIORITY}; without the privilege both warn and "
+                   "run normally, the summary says which)")
     add_json_flag(p)
     return p
 
@@ -104,14 +117,15 @@ def _body(args: Any) -> int:
     with contextlib.ExitStack() as stack:
         stack.callback(shutil.rmtree, sock_dir, ignore_errors=True)
         say(f"starting simulator: python -m firmware_sim hand --profile configs/{profile}.toml")
-        sim = SimulatedHandProcess(profile, object_spec=args.object, faults=args.faults)
+        sim = SimulatedHandProcess(profile, object_spec=args.object, faults=args.faults,
+                                   rt_priority=max(args.rt_priority - 1, 0))
         stack.callback(sim.stop)
         sim.launch()
         say(f"starting daemon: handctl daemon --endpoints {sim.endpoints.json()}")
         # activated through the API below (not --activate), so that a device refusing
         # activation is recovered as a user's program would, not a failed start
         daemon = DaemonProcess(profile, sim.endpoints, sock_dir / "handctl.sock", out,
-                               activate=False)
+                               ["--rt-priority", str(args.rt_priority)], activate=False)
         stack.callback(daemon.stop)
         daemon.launch()
         recording = daemon.recording

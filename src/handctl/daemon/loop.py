@@ -49,6 +49,7 @@ from handctl.actuator import Setpoint
 from handctl.daemon import guards
 from handctl.daemon.board import Board, EventSink, Snapshot, event_dict
 from handctl.daemon.lifecycle import Lifecycle, NotActiveError, State
+from handctl.daemon.realtime import make_this_thread_realtime
 from handctl.daemon.schedule import Schedule, sleep_until
 from handctl.daemon.settings import LoopSettings, Nowhere, Recorder, WatchdogGate
 from handctl.daemon.stats import LoopStats
@@ -91,7 +92,8 @@ class ControlLoop:
         self.supervisor: Supervisor | None = None
         #: the supervisor's slow computations (grasp checks: solver calls of 1-14 ms)
         #: run here, off the loop thread; one thread, so they run in order
-        self.worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="slow-work")
+        self.worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="slow-work",
+                                         initializer=make_this_thread_realtime, initargs=(0,))
         self.device_watchdog: dict[str, float | None] = {}
         self.ops: Operations = Operations(self)
         self._inbox: queue.SimpleQueue[_Inbox] = queue.SimpleQueue()
@@ -110,6 +112,8 @@ class ControlLoop:
         self._activated_s = 0.0
         self.last_cycle_end_s: float | None = None
         self.health_why = "not started"
+        #: what the loop thread runs under (``handctl.daemon.realtime``)
+        self.scheduling = "not started"
         #: the last API requests (every transport appends), logged with a fault
         self.recent_requests: deque[dict[str, Any]] = deque(maxlen=16)
         #: record an event: ring, telemetry and log (see :class:`EventSink`)
@@ -157,6 +161,9 @@ class ControlLoop:
 
     # -- the thread ----------------------------------------------------------------------
     def _run(self) -> None:
+        self.scheduling = make_this_thread_realtime(self.settings.rt_priority)
+        if self.scheduling.startswith("normal ("):
+            log.warning("control loop: %s", self.scheduling)
         period = self.settings.period_s
         sched = Schedule(period, time.monotonic())
         requests: list[_Inbox] = []

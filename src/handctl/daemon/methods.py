@@ -302,7 +302,11 @@ class Dispatcher:
             out["supervisor"] = {"status": snap.status_line, "severity": snap.severity,
                                  "detail": plain(snap.supervisor)}
         if "loop" in want:
-            out["loop"] = {**loop.stats.as_dict(), "health": loop.health_why}
+            out["loop"] = {**loop.stats.as_dict(), "health": loop.health_why,
+                           "scheduling": {"control-loop": loop.scheduling,
+                                          **({f"bus-{b}": o.scheduling
+                                              for b, o in plant.owners.items()}
+                                             if plant else {})}}
         if "buses" in want:
             out["buses"] = ({b: h.as_dict(plant.owners[b], now) for b, h in plant.health.items()}
                             if plant else {})

@@ -86,7 +86,7 @@ class Operations:
         loop.lifecycle.check("configure")
         t0 = time.monotonic()
         hand = loop.build_hand()
-        plant = Plant(hand)
+        plant = Plant(hand, self.loop.settings.rt_priority)
         try:
             self._verify(plant, "configure")
             supervisor = self._supervisor(hand)
@@ -207,7 +207,7 @@ class Operations:
                 hand = loop.build_hand()
             except Exception as exc:
                 raise OperationError("recover", [f"cannot reopen the hand: {exc}"]) from exc
-            plant = Plant(hand)
+            plant = Plant(hand, self.loop.settings.rt_priority)
             try:
                 self._verify(plant, "recover")
                 loop.supervisor = self._supervisor(hand)

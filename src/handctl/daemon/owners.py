@@ -21,6 +21,7 @@ from collections.abc import Callable
 from typing import Generic, TypeVar
 
 from handctl.actuator import Actuators
+from handctl.daemon.realtime import make_this_thread_realtime
 
 log = logging.getLogger(__name__)
 
@@ -68,9 +69,12 @@ _STOP = object()
 class BusOwner:
     """The thread owning actuator group ``group`` on bus ``bus``."""
 
-    def __init__(self, bus: str, group: Actuators) -> None:
+    def __init__(self, bus: str, group: Actuators, rt_priority: int = 0) -> None:
         self.bus = bus
         self.group = group
+        self.rt_priority = rt_priority
+        #: what the thread runs under (``handctl.daemon.realtime``); set as it starts
+        self.scheduling = "starting"
         self._jobs: queue.SimpleQueue[Job[object] | object] = queue.SimpleQueue()
         self._current: Job[object] | None = None
         self._thread = threading.Thread(target=self._run, name=f"bus-{bus}", daemon=True)
@@ -101,6 +105,7 @@ class BusOwner:
         return job.what if job is not None else None
 
     def _run(self) -> None:
+        self.scheduling = make_this_thread_realtime(self.rt_priority)
         while True:
             item = self._jobs.get()
             if item is _STOP:

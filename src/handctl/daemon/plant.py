@@ -57,9 +57,11 @@ class BusHealth:
 class Plant:
     """A built hand, its owner threads and the health of each bus."""
 
-    def __init__(self, hand: Hand) -> None:
+    def __init__(self, hand: Hand, rt_priority: int = 0) -> None:
+        """``rt_priority``: the bus owner threads' ``SCHED_FIFO`` priority (0: normal;
+        ``handctl.daemon.realtime``)."""
         self.hand = hand
-        self.owners: dict[str, BusOwner] = {bus: BusOwner(bus, group)
+        self.owners: dict[str, BusOwner] = {bus: BusOwner(bus, group, rt_priority)
                                             for bus, group in hand.groups.items()}
         self.health: dict[str, BusHealth] = {bus: BusHealth() for bus in self.owners}
         self._joints_of = {bus: [j.name for j in group.joints]

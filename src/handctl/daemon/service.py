@@ -31,6 +31,7 @@ from handctl.config import load_toml
 from handctl.daemon.lifecycle import State
 from handctl.daemon.loop import ControlLoop
 from handctl.daemon.methods import Dispatcher
+from handctl.daemon.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
 from handctl.daemon.rpc import RpcError
 from handctl.daemon.sdnotify import Notifier
 from handctl.daemon.server import ApiServer
@@ -56,6 +57,8 @@ class DaemonConfig:
     activate: bool = False
     #: None: the profile's loop rate
     rate_hz: float | None = None
+    #: SCHED_FIFO priority of the loop and bus owner threads (0: normal scheduler)
+    rt_priority: int = DEFAULT_RT_PRIORITY
     device_watchdog_s: float = 0.25
     stale_fault_s: float = 0.5
     supervisor: str | None = None
@@ -185,6 +188,7 @@ class Daemon:
         try:
             rate = cfg.rate_hz or self._first_hand.loop_rate_hz
             settings = replace(LoopSettings(rate_hz=rate, device_watchdog_s=cfg.device_watchdog_s,
+                                            rt_priority=cfg.rt_priority,
                                             stale_fault_s=cfg.stale_fault_s,
                                             max_feedback_age_s=feedback_age(cfg.profile)),
                                **cfg.loop)

@@ -7,6 +7,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from handctl.daemon.realtime import check_priority
+
 
 @dataclass(frozen=True)
 class LoopSettings:
@@ -37,10 +39,14 @@ class LoopSettings:
     #: the systemd watchdog is fed only while at least this fraction of the recent
     #: slots ran (0.5: a loop at less than half its rate counts as stalled)
     healthy_run_fraction: float = 0.5
+    #: ``SCHED_FIFO`` priority of the loop and bus owner threads, 0: the normal
+    #: scheduler (``handctl.daemon.realtime``; the daemon asks for 50 by default)
+    rt_priority: int = 0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"loop rate {self.rate_hz!r} Hz must be finite and > 0")
+        check_priority(self.rt_priority)
 
     @property
     def period_s(self) -> float:

@@ -92,12 +92,15 @@ class SimulatedHandProcess:
 
     ``object_spec`` (``sphere:r=30mm`` ...), ``faults`` (the hand-level fault spec,
     passed through unparsed), ``realism`` (``backlash,y_offset``) and
-    ``wire_timing`` are the launcher's options (docs/simulated_hands.md).
+    ``wire_timing`` are the launcher's options (docs/simulated_hands.md);
+    ``rt_priority`` > 0 runs the simulator's threads under ``SCHED_FIFO`` (it stands
+    in for the devices' own microcontrollers).
     """
 
     def __init__(self, profile: str | Path, *, object_spec: str | None = None,
                  faults: str | None = None, realism: str | None = None,
-                 wire_timing: bool = True, extra_args: Sequence[str] = ()) -> None:
+                 wire_timing: bool = True, extra_args: Sequence[str] = (),
+                 rt_priority: int = 0) -> None:
         self.profile = resolve_profile(profile)
         args: list[str] = ["hand", "--profile", str(self.profile)]
         if object_spec:
@@ -108,6 +111,8 @@ class SimulatedHandProcess:
             args += ["--realism", realism]
         if not wire_timing:
             args.append("--no-wire-timing")
+        if rt_priority:
+            args += ["--rt-priority", str(rt_priority)]
         args += list(extra_args)
         self.child = ReadyChild("simulator", module_argv("firmware_sim", *args))
         self._endpoints: HandEndpoints | None = None
@@ -117,10 +122,10 @@ class SimulatedHandProcess:
     def start(cls, profile: str | Path, *, object_spec: str | None = None,
               faults: str | None = None, realism: str | None = None,
               wire_timing: bool = True, extra_args: Sequence[str] = (),
-              ready_timeout_s: float = 30.0) -> SimulatedHandProcess:
+              ready_timeout_s: float = 30.0, rt_priority: int = 0) -> SimulatedHandProcess:
         """Start the simulated hand and wait for READY; returns the running process."""
         sim = cls(profile, object_spec=object_spec, faults=faults, realism=realism,
-                  wire_timing=wire_timing, extra_args=extra_args)
+                  wire_timing=wire_timing, extra_args=extra_args, rt_priority=rt_priority)
         sim.launch(ready_timeout_s)
         return sim
 

@@ -39,6 +39,7 @@ def loop_figures(loop: dict[str, Any]) -> dict[str, Any]:
         "lateness_p50_ms": 1e3 * float(lateness.get("p50") or math.nan),
         "lateness_p99_ms": 1e3 * float(lateness.get("p99") or math.nan),
         "lateness_worst_ms": 1e3 * float(lateness.get("worst") or math.nan),
+        "scheduling": loop.get("scheduling") or {},
     }
 
 
@@ -148,6 +149,9 @@ def render_text(summary: dict[str, Any]) -> str:
                  f"({100 * float(lp['miss_fraction'] or 0):.1f} %), {lp['skipped']} skipped, "
                  f"lateness p99 {lp['lateness_p99_ms']:.2f} ms, worst "
                  f"{lp['lateness_worst_ms']:.2f} ms")
+    if lp.get("scheduling"):
+        lines.append("  scheduling: " + ", ".join(f"{k} {v}"
+                                                  for k, v in lp["scheduling"].items()))
     if summary["faults"]:
         lines.append(f"  faults ({len(summary['faults'])}):")
         for f in summary["faults"]:

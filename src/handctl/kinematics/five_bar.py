@@ -199,13 +199,30 @@ def forward_kinematics(theta1_rad: float, theta2_rad: float,
                        geometry: FiveBarGeometry = RUTH_PALM) -> FiveBarPose:
     """Closed-form FK of one configuration with limit and assembly checks (eqs. 1-4)."""
     check_joint_limits(theta1_rad, theta2_rad, geometry)
-    poses, joints, ok = forward_kinematics_many(theta1_rad, theta2_rad, geometry)
-    if not bool(ok):
-        dist = float(np.linalg.norm(joints[2] - joints[0]))
-        raise AssemblyError(f"theta=({theta1_rad:.4f}, {theta2_rad:.4f}) rad", dist,
-                            (abs(geometry.link2_mm - geometry.link3_mm),
-                             geometry.link2_mm + geometry.link3_mm))
-    return FiveBarPose(joints[0], joints[1], joints[2], poses[:2].copy(), float(poses[2]))
+    # The same arithmetic as forward_kinematics_many, on floats: the control loop
+    # estimates the object pose every cycle, and numpy's per-call overhead on 2-vectors
+    # made this ~0.3 ms of ruth's 5 ms cycle (scalar: ~15 µs; equal to the array form
+    # within a few ulp, tested)
+    g = geometry
+    p2x, p2y = g.crank1_mm * math.cos(theta1_rad), g.crank1_mm * math.sin(theta1_rad)
+    p4x = g.motor_distance_mm + g.crank2_mm * math.cos(theta2_rad)
+    p4y = g.crank2_mm * math.sin(theta2_rad)
+    vx, vy = p4x - p2x, p4y - p2y
+    s_ij = vx * vx + vy * vy
+    s_ik, s_jk = g.link2_mm * g.link2_mm, g.link3_mm * g.link3_mm
+    radicand = (s_ij + s_ik + s_jk) ** 2 - 2.0 * (s_ij ** 2 + s_ik ** 2 + s_jk ** 2)
+    if not (radicand >= -_RADICAND_TOL_MM4 and s_ij > 0.0):
+        raise AssemblyError(f"theta=({theta1_rad:.4f}, {theta2_rad:.4f}) rad",
+                            math.sqrt(s_ij), (abs(g.link2_mm - g.link3_mm),
+                                              g.link2_mm + g.link3_mm))
+    area = 0.25 * math.sqrt(max(radicand, 0.0))
+    along = (s_ij + s_ik - s_jk) / (2.0 * s_ij)
+    across = 4.0 * area / (2.0 * s_ij)
+    p3x = p2x + along * vx + across * -vy
+    p3y = p2y + along * vy + across * vx
+    centroid = np.array([(p2x + p3x + p4x) / 3.0, (p2y + p3y + p4y) / 3.0])
+    return FiveBarPose(np.array([p2x, p2y]), np.array([p3x, p3y]), np.array([p4x, p4y]),
+                       centroid, math.atan2(vy, vx))
 
 
 def _wrap(angle_rad: float, low_rad: float) -> float:

@@ -63,6 +63,20 @@ def test_fk_satisfies_link_lengths_and_left_branch():
     np.testing.assert_allclose(poses[:, :2], (p2 + p3 + p4) / 3, atol=1e-12)
 
 
+def test_one_configuration_equals_the_array_form():
+    # forward_kinematics computes on floats (the control loop's per-cycle pose); the array
+    # form is what the map builder and the analyses use: they must agree
+    th = random_inputs(500)
+    poses, joints, ok = forward_kinematics_many(th[:, 0], th[:, 1])
+    assert ok.all()
+    for i, (t1, t2) in enumerate(th):
+        one = forward_kinematics(float(t1), float(t2))
+        got = np.concatenate([one.p2_mm, one.p3_mm, one.p4_mm, one.centroid_mm])
+        want = np.concatenate([joints[i, 0], joints[i, 1], joints[i, 2], poses[i, :2]])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-10)
+        assert one.phi_rad == pytest.approx(float(poses[i, 2]), abs=1e-13)
+
+
 def test_equilateral_home_configuration():
     # θ1 = θ2 = 90°: P2 = (0, 25), P4 = (70, 25); P3 above the 70 mm base of an equilateral triangle
     pose = forward_kinematics(math.pi / 2, math.pi / 2)
