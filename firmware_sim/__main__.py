@@ -17,6 +17,7 @@ announced as ``"backdoor"``.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import json
 import os
@@ -120,6 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     if isinstance(door, Backdoor):
         server = BackdoorServer(door)
         running.endpoints["backdoor"] = server.endpoint
+    # What start() built lives as long as the process: keep it out of the collector's
+    # full collections (they stop every thread, replies included; handctl daemon does
+    # the same)
+    gc.collect()
+    gc.freeze()
     print("READY " + json.dumps(running.endpoints), flush=True)
     try:
         while not stop.wait(0.5):

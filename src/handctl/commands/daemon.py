@@ -240,9 +240,10 @@ def main(argv: list[str], prog: str = "handctl daemon", *, module: Any = None) -
         # as the process: move it out of the collector's reach. A full collection walked
         # all of it and stopped every thread for 12-15 ms (gen 2, once per ~8 s run) —
         # three cycles at 200 Hz; after the freeze the collector sees only what the loop
-        # allocates. Only here, in the daemon's own process (an in-process test daemon
-        # must not freeze its test runner's objects).
-        gc.collect()
+        # allocates. No gc.collect() first: the loop is already running, and a collection
+        # of start-up's ~64k objects stalled it for 20-95 ms (the little start-up garbage
+        # frozen with the rest is the cheaper loss). Only here, in the daemon's own
+        # process (an in-process test daemon must not freeze its test runner's objects).
         gc.freeze()
         print("READY " + json.dumps(ready), flush=True)
         daemon.wait()
