@@ -352,20 +352,38 @@ class ControlLoop:
             future.set_exception(OperationError("activate", [problem]))
 
     def _run_requests(self, requests: list[_Inbox]) -> None:
-        assert self.supervisor is not None
+        """Validate the requests on the slow-work thread, in order.
+
+        A request is validated against the profile and the present state and planned
+        there (``Supervisor.request`` is safe to call from another thread: it queues
+        an ``apply`` that the next ``step`` runs, and that ``apply`` checks the state
+        again). Planning costs milliseconds (ruth's ``move_to`` checks the grasp along
+        the path: two solver calls; srrs's ``rotate`` plans compliant goals: 3-5 ms,
+        20 ms on a loaded machine): in the loop thread each request was a missed
+        deadline. The one worker keeps the requests' order.
+        """
+        supervisor = self.supervisor
+        assert supervisor is not None
         for r in requests:
-            method, params = r.args["method"], r.args["params"]
-            try:
-                result = self.supervisor.request(method, params)
-            except RequestError as exc:
-                r.future.set_exception(exc)
-                continue
-            except Exception as exc:
-                log.exception("supervisor request %s raised", method)
-                r.future.set_exception(exc)
-                continue
-            self.event("request", f"{method} accepted", method=method, params=params)
-            r.future.set_result(result)
+            self.worker.submit(self._validate, supervisor, r)
+
+    def _validate(self, supervisor: Supervisor, r: _Inbox) -> None:
+        method, params = r.args["method"], r.args["params"]
+        try:
+            result = supervisor.request(method, params)
+        except RequestError as exc:
+            r.future.set_exception(exc)
+            return
+        except Exception as exc:
+            log.exception("supervisor request %s raised", method)
+            r.future.set_exception(exc)
+            return
+        if supervisor is not self.supervisor:  # re-activated meanwhile: it would never apply
+            r.future.set_exception(NotActiveError(self.lifecycle.state, "the hand was "
+                                                  "re-activated before the request applied"))
+            return
+        self.event("request", f"{method} accepted", method=method, params=params)
+        r.future.set_result(result)
 
     def _write(self, decision: Decision, hs: HandState, fresh: np.ndarray,
                deadline_s: float) -> dict[str, Setpoint]:
