@@ -117,6 +117,11 @@ class CommonProfile(msgspec.Struct, forbid_unknown_fields=False):
     loop_rate_hz: float = 200.0
     safe_state: SafeStatePolicy = "hold"
     max_feedback_age_s: float | None = None
+    #: ``[supervisor]``: the hand's sequence parameters (RuthParams ...) and
+    #: ``[supervisor.faults]`` (FaultParams), checked by the supervisor
+    #: (``handctl.supervisor.params.profile_overrides``: unknown keys and bad values
+    #: are refused by name)
+    supervisor: dict[str, Any] = msgspec.field(default_factory=dict)
 
 
 # -- decoding with the value and what is allowed ----------------------------------------

@@ -4,9 +4,10 @@ Every threshold and timeout is a field of a frozen dataclass with its unit in
 the name and a documented default (``docs/supervisor.md`` lists them). Each
 hand's sequence parameters live beside its sequence (``RuthParams`` in
 :mod:`handctl.supervisor.ruth` ...); :class:`FaultParams` is common. A later
-``[supervisor]`` / ``[grasp]`` section of a hand profile sets them through
-:func:`with_overrides`, which refuses unknown keys and bad values with a
-:class:`~handctl.errors.ConfigError` naming the key.
+``[supervisor]`` (the hand's own) and ``[supervisor.faults]`` (these) tables of a
+hand profile set them through :func:`profile_overrides` / :func:`with_overrides`,
+which refuse unknown keys and bad values with a
+:class:`~handctl.errors.ConfigError` naming the file and the key.
 
 The defaults of :class:`FaultParams` follow the staged degradation of the
 ORCA hand's joint loop (warn → freeze → drop → stop) at the 200 Hz rate of
@@ -96,6 +97,23 @@ def with_overrides(params: P, values: Mapping[str, Any], source: str = "supervis
             raise ConfigError(source, key, "this parameter is not settable from a profile")
         changes[key] = value
     return dataclasses.replace(params, **changes)
+
+
+def profile_overrides(hand: Any, params: P, faults: FaultParams) -> tuple[P, FaultParams]:
+    """``params`` and ``faults`` with the hand profile's ``[supervisor]`` and
+    ``[supervisor.faults]`` tables applied (a hand without a profile, or a profile
+    without them: unchanged). Errors name the file and the key."""
+    profile = getattr(hand, "profile", None)
+    section = getattr(getattr(profile, "file", None), "supervisor", None)
+    if not section:
+        return params, faults
+    path = str(getattr(profile, "path", "profile"))
+    own = {k: v for k, v in section.items() if k != "faults"}
+    fault_values = section.get("faults", {})
+    if not isinstance(fault_values, Mapping):
+        raise ConfigError(path, "supervisor.faults", f"expected a table, got {fault_values!r}")
+    return (with_overrides(params, own, f"{path} [supervisor]"),
+            with_overrides(faults, fault_values, f"{path} [supervisor.faults]"))
 
 
 def describe(params: object) -> dict[str, Any]:

@@ -44,7 +44,7 @@ from handctl.supervisor.api import (
 )
 from handctl.supervisor.helpers import PhaseHelpers
 from handctl.supervisor.monitor import Assessment, Monitor
-from handctl.supervisor.params import FaultParams, describe
+from handctl.supervisor.params import FaultParams, describe, profile_overrides
 from handctl.supervisor.phases import Edge, HandSpec, Phase, chart_edges
 from handctl.supervisor.shared import SharedPart, _Cycle, _Pending
 
@@ -71,8 +71,8 @@ class SequenceSupervisor(SharedPart, PhaseHelpers, Generic[P]):
                              f"{', '.join(self.required_joints)}; hand {hand.name!r} lacks "
                              f"{', '.join(missing)}")
         self.hand = hand
-        self.params = params
-        self.faults = faults or FaultParams()
+        # the profile's [supervisor] / [supervisor.faults] tables, over the defaults
+        self.params, self.faults = profile_overrides(hand, params, faults or FaultParams())
         #: where the grasp checks' solver calls run (``use_worker``); None: in step()
         self.worker: Executor | None = None
         self.monitor = Monitor(hand.joints, self.faults)
