@@ -327,8 +327,11 @@ class Operations:
         # errors the adapter raised on a live bus (not a dead or hung bus, not a refusal)
         answered = {b: p for b, p in failed.items()
                     if not p.startswith(("dead", f"{action} refused", f"{action} not done"))}
-        if answered and action == "safe_stop":
-            # idempotent: one lost reply on a loaded bus gets a second try
+        if answered and action in ("safe_stop", "enable"):
+            # Both idempotent (enable: mode, gains, limits, goal = present, torque on): one
+            # lost reply on a lossy or loaded bus gets a second try. Each transaction is
+            # already retried once by the driver; with 1 % of reply bytes lost, enable's
+            # few dozen transactions lost one twice in a row in 3 of 6 activations.
             failed = {b: p for b, p in plant.each(fn, action, timeout).items()
                       if p and b in failed}
             answered = {b: p for b, p in failed.items() if b in answered}
