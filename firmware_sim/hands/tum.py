@@ -76,12 +76,18 @@ class CanHandBus(HandBus):
         return {"fault": fault, "nodes": nodes}
 
     def stuck(self, fault: str, unit: int | None) -> dict[str, Any]:
-        """Nodes whose firmware hangs: frozen status data and counter (stuck), or not."""
+        """Nodes whose firmware hangs: frozen status data and counter (``stuck``); or
+        comes back (``unstick``): the node's own watchdog restarts its firmware, so it
+        answers again as after a reset (disabled, the power-on watchdog setting, the
+        counter from 0), not where it hung (:meth:`SimulatedDriveNode.restart`)."""
         nodes = self._nodes(unit)
         for n in nodes:
             node = self.station.nodes[n]
-            with node._lock:
-                node.stale = fault == "stuck"
+            if fault == "stuck":
+                with node._lock:
+                    node.stale = True
+            elif node.stale:
+                node.restart()
         return {"fault": fault, "nodes": nodes}
 
     def _set_connected(self, connected: bool) -> None:

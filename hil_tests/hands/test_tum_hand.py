@@ -125,9 +125,19 @@ def test_a_stuck_drive_is_a_frozen_counter_and_a_muted_one_silence(tum_hand) -> 
     assert drive.stale and drive.health.stale_frames >= 5
     for joint in ("f2_middle", "f4_basic_1"):
         assert np.isnan(sample.position[sample.joints.index(joint)])
+    rig.advance(0.1)   # frozen for longer than hung_after_frames: hung, not a glitch
+    sample = rig.driver.read(time.monotonic() + 0.05)
+    hung = [f for f in sample.faults if f.joint == "f2_middle"]
+    assert hung and hung[0].kind == "hardware" and hung[0].recoverable, sample.faults
     rig.sim.call("fault", fault="unstick", joint="f2_middle")
     rig.sim.call("fault", fault="unmute", joint="f4_basic_1")
     rig.extra["silent"].clear()
+    rig.advance(0.05)
+    # back (the node restarted): a recoverable fault until recover restores the node
+    sample = rig.driver.read(time.monotonic() + 0.05)
+    assert [(f.joint, f.kind) for f in sample.faults] == [("f2_middle", "hardware")], \
+        sample.faults
+    assert "holding where it is" in rig.driver.recover("f2_middle")
     rig.advance(0.05)
     assert not rig.driver.read(time.monotonic() + 0.05).faults
 

@@ -139,3 +139,46 @@ def test_no_contact_is_reported_when_the_object_is_out_of_reach() -> None:
         assert not rig.truth()["contacts"]
     finally:
         rig.close()
+
+
+def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep) -> None:
+    """A drive node whose firmware hangs while the hand holds (``stuck``: frozen status,
+    frozen counter) -> the safe state naming the drive as hung; when it comes back
+    (``unstick``: its own watchdog restarted it, so it reports disabled) the supervisor's
+    recovery (``recover``: the node enabled again, holding where it is) resumes the hold
+    with every fingertip still on the object, and the release works.
+
+    Was: the frozen counter was only stale data; the supervisor sat in its safe state
+    with nothing to recover (then latched a stop), and after the node came back a
+    release was refused ("hand is in safe: f2_middle: stale") or found the node
+    disabled. "Where it is": the object moves less than 1 mm from before the hang to
+    the resumed hold (the hold is velocity 0 on the drives, the setpoints the present
+    estimates; measured 0.0-0.1 mm)."""
+    _grasp(tum)
+    tum.run_until(lambda: not tum.truth()["object"]["supported"], 6.0)
+    for _ in range(round(0.3 / tum.period_s)):
+        tum.step()
+    before = np.array(tum.truth()["object"]["position_m"])
+    door = tum.sim.backdoor
+    door.call("fault", fault="stuck", joint="f2_middle")
+    tum.run_until(lambda: tum.state() == "safe", 1.0)
+    reason = tum.supervisor.status()["reason"]
+    assert "f2_middle" in reason and "hung" in reason, reason
+    for _ in range(round(0.1 / tum.period_s)):  # it stays hung a while: still safe
+        tum.step()
+    assert tum.state() in ("safe", "recovering"), tum.states
+    door.call("fault", fault="unstick", joint="f2_middle")
+    tum.run_until(lambda: tum.state() == "holding", 2.0)
+    assert tum.states[-4:] == ["fault_hold", "safe", "recovering", "holding"] or \
+        tum.states[-3:] == ["safe", "recovering", "holding"], tum.states
+    nodes = door.call("can.nodes")
+    assert nodes["restarts"]["6"] == 1 and nodes["nodes"]["6"] != "disabled", nodes
+    for _ in range(round(0.5 / tum.period_s)):
+        tum.step()
+    assert tum.state() == "holding", tum.supervisor.status()["status"]
+    after = tum.truth()
+    assert _fingers(after) == {1, 2, 3, 4} and not after["object"]["dropped"]
+    moved_mm = np.linalg.norm(np.array(after["object"]["position_m"]) - before) * 1e3
+    assert moved_mm < 1.0, moved_mm
+    tum.supervisor.request("release", {})
+    tum.run_until(lambda: tum.state() == "idle", 8.0)

@@ -13,7 +13,7 @@ lines, protocol in :mod:`firmware_sim.backdoor`). Operations:
   operator's "move the bar" step of a calibration at several bar positions;
 * ``faults`` ``{node, drop_status?, stale?, drop_reference?, noise_bar?}``;
 * ``loadcell`` ``{dead?, exception_code? (null clears), over_range?, adc_error?}``;
-* ``nodes`` -> ids and states of all drives, with each node's watchdog;
+* ``nodes`` -> ids and states of all drives, with each node's watchdog and restarts;
 * ``bus`` -> the slcan adapter's counters (frames to/from the host, frames lost
   and why, host backlog): what a real adapter's overrun flag summarises.
 """
@@ -84,9 +84,10 @@ def station_backdoor(station: HydraulicStation,
         return {"faults": dataclasses.asdict(state)}
 
     def nodes(request: dict[str, Any]) -> dict[str, Any]:
-        """Every drive's state and command watchdog (s, null = off)."""
+        """Every drive's state, command watchdog (s, null = off) and firmware restarts."""
         return {"nodes": {str(i): n.state.name.lower() for i, n in station.nodes.items()},
-                "watchdog_s": {str(i): n.command_timeout_s for i, n in station.nodes.items()}}
+                "watchdog_s": {str(i): n.command_timeout_s for i, n in station.nodes.items()},
+                "restarts": {str(i): n.restarts for i, n in station.nodes.items()}}
 
     def bus(request: dict[str, Any]) -> dict[str, Any]:
         """The slcan adapter's counters (frames lost, host backlog), if the bus is slcan."""

@@ -21,7 +21,9 @@ Time comes from the one simulator clock (:mod:`firmware_sim.clock`):
 Faults (``FAULT_KEYS``, a spec string or a parsed mapping, and attributes
 changeable while running): ``drop_status`` (no status frames), ``stale``
 (status keeps coming with frozen data and frozen rolling counter),
-``drop_reference``.
+``drop_reference``. :meth:`SimulatedDriveNode.restart` is the firmware starting
+again (what a hung node's own hardware watchdog does): disabled, motor stopped,
+the command watchdog back at its power-on setting, the rolling counter from 0.
 """
 
 from __future__ import annotations
@@ -87,6 +89,9 @@ class SimulatedDriveNode:
         self.rate_hz = rate_hz
         self.period_s = 1.0 / rate_hz
         self.command_timeout_s = command_timeout_s
+        #: the watchdog setting the firmware starts with (a DriveConfig changes it until
+        #: the next restart)
+        self.power_on_timeout_s = command_timeout_s
         self.send_reference = send_reference
         # Faults.
         spec = (parse_fault_spec(faults, self.FAULT_KEYS) if isinstance(faults, str) or faults
@@ -115,6 +120,7 @@ class SimulatedDriveNode:
         self.commands_received = 0
         self.bad_frames = 0
         self.configs_received = 0
+        self.restarts = 0
         self.clock = resolve_clock(clock)
         self._t0 = self.clock.now()
         if isinstance(self.clock, SteppedClock):
@@ -177,6 +183,27 @@ class SimulatedDriveNode:
             self.enabled = frame.enable
             self.mode = frame.mode
             self.setpoint_m_s = frame.setpoint
+            self._apply_motor()
+
+    def restart(self) -> None:
+        """The firmware starts again (a reset): what it kept in RAM is gone.
+
+        Disabled, mode stop, no setpoint (the motor stops, the rack and the oil stay
+        where they are: the plant is not touched), the command watchdog at its power-on
+        setting, the rolling counter from 0, a hang (``stale``) over. The host has to
+        notice (the node reports ``disabled`` although it was enabled) and restore what
+        it had set: the watchdog, the enable, a setpoint where the drive is."""
+        with self._lock:
+            self.restarts += 1
+            self.stale = False
+            self.enabled = False
+            self.mode = DriveMode.STOP
+            self.setpoint_m_s = 0.0
+            self._last_command_t = None
+            self._watchdog = False
+            self.command_timeout_s = self.power_on_timeout_s
+            self._counter = 0
+            self._last_status = None
             self._apply_motor()
 
     def _apply_motor(self) -> None:

@@ -17,6 +17,14 @@ layout is the DBC in ``protocols/hydraulic`` (decoded with cantools there).
   stiction play, characteristics 1-4) giving x_F and F_K; the pressure fed to
   the oil model is corrected for the hose loss, p − h·ẋ_A (h fitted by the
   calibration, see :mod:`handctl.calibration.oil_fit`).
+* A node's firmware that **hangs** (its counter frozen for ``hung_after_frames``:
+  :attr:`HydraulicDrive.hung`) or **restarts** (it reports ``disabled`` while the
+  host had it enabled) is told apart from a glitch: :attr:`HydraulicDrive.lost`
+  says why the node may have lost what the host set (a hung firmware comes back
+  through a restart, whose ``disabled`` a command already in flight may hide), kept
+  until :meth:`HydraulicDrive.restore` puts back the watchdog. The actuator
+  adapter reports both as recoverable hardware faults, which the supervisor's
+  recovery clears.
 * Typed errors: :class:`DriveTimeout` (no fresh sample in time),
   :class:`StaleDataError` (only repeated counters), :class:`DriveValueError`
   (x_A or p outside the sensor's plausible range), and the transport's
@@ -54,6 +62,7 @@ from protocols.hydraulic.frames import (
     ConfigAckFrame,
     ConfigFrame,
     DriveMode,
+    DriveState,
     FrameError,
     ReferenceFrame,
     StatusFrame,
@@ -107,6 +116,14 @@ class HydraulicDrive:
         self._config_counter = 0
         self._config_ack: ConfigAckFrame | None = None
         self._send_lock = threading.Lock()  # laws and callers send from different threads
+        #: the enable flag of the last command sent (False before any)
+        self._host_enabled = False
+        #: the node has reported a state other than disabled since it last was disabled
+        self._node_enabled_seen = False
+        #: why the node may have lost the host's settings ('' if not; see :meth:`restore`)
+        self.lost = ""
+        #: the command watchdog the node last acknowledged, s (None: off or never set)
+        self.watchdog_s: float | None = None
         self.listeners: list[Callable[[DriveReading], None]] = []
         network.attach(self)
 
@@ -154,7 +171,8 @@ class HydraulicDrive:
                                                   f"{wait_s * 1e3:.0f} ms (old firmware?)")
                 self._cond.wait(remaining)
             accepted = self._config_ack.watchdog_ms
-        return accepted / 1000.0 if accepted else None
+            self.watchdog_s = accepted / 1000.0 if accepted else None
+        return self.watchdog_s
 
     def reference(self, counter: int, timeout_s: float = 0.02) -> float | None:
         """The external x_F reference (m) sampled with status ``counter``, or None.
@@ -181,6 +199,9 @@ class HydraulicDrive:
                 if delta == 0:
                     h.stale_frames += 1
                     h.stale_run += 1
+                    if h.stale_run == s.hung_after_frames:
+                        self.lost = (f"hung (rolling counter frozen at {frame.counter} for "
+                                     f"{h.stale_run} frames)")
                     self._cond.notify_all()
                     return
                 h.dropped_frames += delta - 1
@@ -199,6 +220,7 @@ class HydraulicDrive:
                 self._cond.notify_all()
                 return
             self._value_error = None
+            self._note_state(frame.state)
             t_s = self._counts * s.sample_period_s
             if delta > 1:
                 # A gap leaves the play operator's branch uncertain; the Kalman filter
@@ -222,6 +244,21 @@ class HydraulicDrive:
             self._cond.notify_all()
         for listener in self.listeners:
             listener(reading)
+
+    def _note_state(self, state: DriveState) -> None:
+        """Notice a firmware restart (called with the lock held): the node reports
+        ``disabled`` after it had been enabled, and the host never disabled it. A node
+        at power-on and one the host disabled are not restarts; the first frames after
+        the host's enable may still read disabled (the command in flight), which is why
+        the node must have been seen enabled first."""
+        if state is not DriveState.DISABLED:
+            self._node_enabled_seen = True
+            return
+        if self._node_enabled_seen and self._host_enabled:
+            self.lost = "restarted (reports disabled while enabled)"
+            self.health.restarts += 1
+            self.health.last_error = f"node {self.lost}"
+        self._node_enabled_seen = False
 
     def _slide_check(self, oil: OilEstimate, x_a_m: float, p_bar: float,
                      motor_direction: int) -> OilEstimate:
@@ -265,6 +302,34 @@ class HydraulicDrive:
     def stale(self) -> bool:
         """True while the node repeats its counter."""
         return self.health.stale_run >= self.settings.stale_after_frames
+
+    @property
+    def hung(self) -> bool:
+        """True while the counter has been frozen for ``hung_after_frames`` or more: the
+        node's firmware stopped sampling (its last frame is sent again and again)."""
+        return self.health.stale_run >= self.settings.hung_after_frames
+
+    def restore(self) -> str:
+        """Put back what a restarted node lost; returns what was done (one line).
+
+        The command watchdog the host had set is sent again (DriveConfig, acknowledged);
+        the Kalman filter restarts, because the counter-based sample time does not
+        span a hang or a restart (a frozen stretch counts no samples; a restart jumps
+        the counter), so its rates would read the gap as one sample. The oil model
+        keeps its state: its play operator puts the held force back into the friction
+        band of the first new sample, the same band a restart would pick a value
+        from, without forgetting which side of it the finger was on. The enable and
+        a setpoint where the drive is are the caller's next command (a hold).
+        """
+        done = []
+        if self.watchdog_s is not None:
+            accepted = self.set_watchdog(self.watchdog_s)
+            done.append(f"watchdog {accepted} s restored")
+        with self._cond:
+            self._kalman.reset()
+            self.lost = ""
+        done.append("rate filter restarted")
+        return ", ".join(done)
 
     def read(self, timeout_s: float = 0.1) -> DriveReading:
         """Wait for a sample newer than the last one returned; typed errors on trouble.
@@ -327,6 +392,7 @@ class HydraulicDrive:
 
     def _send(self, mode: DriveMode, setpoint: float, enable: bool) -> None:
         with self._send_lock:
+            self._host_enabled = enable
             self._cmd_counter = (self._cmd_counter + 1) % COUNTER_MODULO
             try:
                 arb, data = encode_command(CommandFrame(self.node, mode, setpoint, enable,

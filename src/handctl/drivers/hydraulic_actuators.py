@@ -200,7 +200,11 @@ class HydraulicActuators:
             except TransportError:
                 raise
             except DriveError as exc:
-                faults.append(Fault(joint, _fault_kind(exc), str(exc)))
+                if isinstance(exc, StaleDataError) and st.drive.hung:
+                    faults.append(Fault(joint, "hardware", f"joint {joint}: node "
+                                        f"{st.drive.node} hung: {exc.why}", True))
+                else:
+                    faults.append(Fault(joint, _fault_kind(exc), str(exc)))
                 r = None
             problem = st.drive.feedback_problem()
             if problem and st.pushing:
@@ -212,6 +216,10 @@ class HydraulicActuators:
             moving = r.characteristic in (1, 3)
             vel[i] = st.drive.coefficients.k3 * r.filtered.x_a_rate_m_s if moving else 0.0
             pressure[i], x_a[i], char[i] = r.filtered.pressure_bar, r.x_a_raw_m, r.characteristic
+            if st.drive.lost:
+                faults.append(Fault(joint, "hardware", f"joint {joint}: node {st.drive.node} "
+                                    f"{st.drive.lost}: its watchdog setting may be lost; "
+                                    "recover restores it", True))
             if r.state in (DriveState.FAULT, DriveState.OVERPRESSURE, DriveState.WATCHDOG):
                 kind: FaultKind = "hardware" if r.state is DriveState.FAULT else "status"
                 faults.append(Fault(joint, kind, f"joint {joint}: drive reports state "
@@ -284,19 +292,37 @@ class HydraulicActuators:
             st.drive.stop(disable=True)
 
     def recover(self, joint: str) -> str:
-        """Clear a watchdog or overpressure stop: restart the estimator and hold."""
+        """Bring one drive back after a hang, a firmware restart, a watchdog or an
+        overpressure stop; returns what was done.
+
+        Refused (:class:`~handctl.errors.HardwareFault`, recoverable: the next attempt
+        may succeed) while the node's feedback is not fresh: a node still hung or
+        silent cannot be judged, so nothing is sent to it but the hold it already has.
+        Does not wait for it (a wait would stall every drive of the bus, whose owner
+        thread runs this, and in lock-step the node answers only when the clock moves).
+        Then: what a restart lost is put back (:meth:`HydraulicDrive.restore`: the
+        command watchdog the host had set, a rate filter without the gap), and the
+        drive holds where it is, enabled (velocity 0: the setpoint is the present
+        position, no jump). A new command clears the node's watchdog state. The
+        supervisor resumes from the drive's present estimates.
+        """
         if joint not in self._state:
             raise LimitError(f"unknown joint {joint!r}; joints: {', '.join(self._state)}",
                              device=self.device, unit=joint)
         st = self._state[joint]
-        st.drive.reset_estimator()
+        why = st.drive.feedback_problem()
+        if why:
+            raise HardwareFault(f"not recovered: feedback {why}", device=self.device,
+                                unit=joint, recoverable=True)
+        done = st.drive.restore()
         self._hold_joint(joint)
-        return (f"joint {joint} (node {st.drive.node}): estimator restarted, holding "
-                f"(a new command clears the node's watchdog state)")
+        return f"joint {joint} (node {st.drive.node}): {done}, holding where it is"
 
     def arm_watchdog(self, timeout_s: float) -> float | None:
         """Each node stops its motor after ``timeout_s`` without a command (DriveConfig)."""
         accepted = [st.drive.set_watchdog(timeout_s) for st in self._state.values()]
+        for st in self._state.values():
+            st.drive.lost = ""  # what a restart lost (the watchdog) is set again
         return max((a for a in accepted if a is not None), default=None)
 
     def close(self) -> None:

@@ -42,6 +42,10 @@ class DriveSettings:
     max_velocity_m_s: float = 0.05
     #: after this many repeated counters in a row the drive is reported stale
     stale_after_frames: int = 3
+    #: ... and after this many its firmware is taken for hung (a recoverable hardware
+    #: fault: a few frozen frames are a glitch, a run of them is a node that stopped
+    #: sampling; 10 frames: 0.1 s at the TUM hand's 100 Hz status rate)
+    hung_after_frames: int = 10
     #: a push needs a fresh reading no older than this (host time), s
     max_feedback_age_s: float = 0.05
 
@@ -87,4 +91,7 @@ class DriveHealth:
     refused_commands: int = 0
     #: sticks the oil volume contradicted (the estimator restarted on the moving branch)
     slides_detected: int = 0
+    #: times the node came back disabled while the host had it enabled (its firmware
+    #: restarted: it lost its watchdog setting and its command)
+    restarts: int = 0
     last_error: str = ""

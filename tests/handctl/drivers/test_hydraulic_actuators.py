@@ -203,8 +203,95 @@ def test_safe_stop_per_policy_disables_with_torque_off():
         b.act.safe_stop()
         b.step(3)
         assert all(not n.enabled for n in b.station.nodes.values())
-        assert "estimator restarted" in b.act.recover("f1_middle")
+        assert "holding where it is" in b.act.recover("f1_middle")
         b.step(3)
         assert b.station.nodes[3].enabled  # recover holds: enabled, at rest
     finally:
         b.close()
+
+
+def _ticking(b: Bench):
+    """A context in which the clock advances in a thread (a DriveConfig's ack comes back
+    in the node's next sample)."""
+    import contextlib
+    import threading
+
+    @contextlib.contextmanager
+    def run():
+        stop = threading.Event()
+
+        def tick():
+            while not stop.is_set():
+                b.clock.advance(b.period)
+                time.sleep(0.002)
+        t = threading.Thread(target=tick, daemon=True)
+        t.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            t.join()
+    return run()
+
+
+def test_a_hung_then_restarted_node_is_a_recoverable_fault_until_recover_restores_it():
+    """Frozen for ``hung_after_frames`` -> a recoverable hardware fault (not just stale
+    data); ``recover`` refuses while the node is still hung; the node's restart (it
+    reports disabled while enabled, its watchdog back at the power-on 0.5 s) is a
+    recoverable hardware fault too, until ``recover`` sends the armed watchdog again
+    and holds the drive enabled where it is. Was: a stale warning only, and ``recover``
+    neither noticed the restart nor restored the watchdog."""
+    from handctl.errors import HardwareFault
+    b = Bench()
+    try:
+        b.step(2)
+        with _ticking(b):
+            assert b.act.arm_watchdog(0.2) == pytest.approx(0.2)
+        b.act.command({"f1_basic_1": Setpoint(effort=8.0)})
+        b.step(100)
+        node = b.station.nodes[1]
+        x_before = b.act.read(time.monotonic() + 0.05).position[0]
+        node.stale = True
+        b.step(b.drives["f1_basic_1"].settings.hung_after_frames + 2)
+        s = b.act.read(time.monotonic() + 0.02)
+        hung = [f for f in s.faults if f.joint == "f1_basic_1" and f.kind == "hardware"]
+        assert hung and hung[0].recoverable and "hung" in hung[0].message, s.faults
+        with pytest.raises(HardwareFault, match="not recovered"):
+            b.act.recover("f1_basic_1")
+        node.restart()
+        assert node.command_timeout_s == pytest.approx(0.5)  # its power-on setting
+        b.step(3)
+        s = b.act.read(time.monotonic() + 0.05)
+        restarted = [f for f in s.faults if f.joint == "f1_basic_1" and f.kind == "hardware"]
+        # the restart's "disabled" may be hidden by the hold already in flight: the hang
+        # alone says the node may have lost its settings
+        assert restarted and restarted[0].recoverable and "recover restores" in \
+            restarted[0].message, s.faults
+        with _ticking(b):
+            done = b.act.recover("f1_basic_1")
+        assert "watchdog 0.2 s restored" in done and "holding where it is" in done, done
+        assert node.command_timeout_s == pytest.approx(0.2)
+        b.step(3)
+        assert node.enabled and b.station.plants[1].motor_setpoint_m_s == 0.0
+        s = b.act.read(time.monotonic() + 0.05)
+        assert not [f for f in s.faults if f.kind == "hardware"], s.faults
+        # the estimate continues where it was (the rack did not move): no jump
+        assert abs(s.position[0] - x_before) < 2e-4, (s.position[0], x_before)
+    finally:
+        b.close()
+
+
+def test_a_node_the_host_disabled_is_not_a_restart(bench):
+    """torque off by the host, then enabled again: no restart is reported."""
+    act = bench.act
+    bench.step(2)
+    act.hold()
+    bench.step(5)
+    for st in act._state.values():
+        st.drive.stop(disable=True)
+    bench.step(5)
+    act.hold()
+    bench.step(5)
+    s = act.read(time.monotonic() + 0.05)
+    assert not [f for f in s.faults if f.kind == "hardware"], s.faults
+    assert all(d.health.restarts == 0 for d in bench.drives.values())
