@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 from lockstep import Lockstep
 
+from handctl.errors import HardwareFault
+
 pytestmark = pytest.mark.backdoor("can")
 
 #: the commanded move: 2 mm towards the palm (up: the palm faces down, gravity is +z)
@@ -141,7 +143,10 @@ def test_no_contact_is_reported_when_the_object_is_out_of_reach() -> None:
         rig.close()
 
 
-def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep) -> None:
+@pytest.mark.parametrize("hung_s", [0.1, 0.8], ids=["back-before-the-recover",
+                                                    "back-after-a-refused-recover"])
+def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep,
+                                                               hung_s: float) -> None:
     """A drive node whose firmware hangs while the hand holds (``stuck``: frozen status,
     frozen counter) -> the safe state naming the drive as hung; when it comes back
     (``unstick``: its own watchdog restarted it, so it reports disabled) the supervisor's
@@ -153,7 +158,12 @@ def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep) -> 
     release was refused ("hand is in safe: f2_middle: stale") or found the node
     disabled. "Where it is": the object moves less than 1 mm from before the hang to
     the resumed hold (the hold is velocity 0 on the drives, the setpoints the present
-    estimates; measured 0.0-0.1 mm)."""
+    estimates; measured 0.0-0.1 mm).
+
+    ``hung_s`` after the safe state the node comes back: before the supervisor's one
+    ``recover`` (``recover_delay_s`` = 0.2 s), or after it was refused (the node still
+    hung) but within ``recover_timeout_s`` (2 s): the drive restores itself on its first
+    fresh frame, as that refused ``recover`` asked."""
     _grasp(tum)
     tum.run_until(lambda: not tum.truth()["object"]["supported"], 6.0)
     for _ in range(round(0.3 / tum.period_s)):
@@ -164,17 +174,22 @@ def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep) -> 
     tum.run_until(lambda: tum.state() == "safe", 1.0)
     reason = tum.supervisor.status()["reason"]
     assert "f2_middle" in reason and "hung" in reason, reason
-    for _ in range(round(0.1 / tum.period_s)):  # it stays hung a while: still safe
-        tum.step()
-    assert tum.state() in ("safe", "recovering"), tum.states
+    refused: list[str] = []
+    for _ in range(round(hung_s / tum.period_s)):  # it stays hung a while
+        try:
+            tum.step()
+        except HardwareFault as exc:  # the recover of a node still hung: as the daemon
+            refused.append(str(exc))  # does, report it and go on
+    assert tum.state() == ("safe" if hung_s < 0.2 else "recovering"), tum.states
+    assert len(refused) == (hung_s > 0.2) and all("not recovered yet" in r for r in refused)
     door.call("fault", fault="unstick", joint="f2_middle")
     tum.run_until(lambda: tum.state() == "holding", 2.0)
     assert tum.states[-4:] == ["fault_hold", "safe", "recovering", "holding"] or \
         tum.states[-3:] == ["safe", "recovering", "holding"], tum.states
-    nodes = door.call("can.nodes")
-    assert nodes["restarts"]["6"] == 1 and nodes["nodes"]["6"] != "disabled", nodes
     for _ in range(round(0.5 / tum.period_s)):
         tum.step()
+    nodes = door.call("can.nodes")
+    assert nodes["restarts"]["6"] == 1 and nodes["nodes"]["6"] != "disabled", nodes
     assert tum.state() == "holding", tum.supervisor.status()["status"]
     after = tum.truth()
     assert _fingers(after) == {1, 2, 3, 4} and not after["object"]["dropped"]

@@ -180,6 +180,7 @@ class HydraulicDrive(DriveConfigPart):
                 return
             self._value_error = None
             self._note_state(frame.state)
+            restore = self._take_restore()
             t_s = self._counts * s.sample_period_s
             if delta > 1:
                 # A gap leaves the play operator's branch uncertain; the Kalman filter
@@ -201,6 +202,8 @@ class HydraulicDrive(DriveConfigPart):
             self._latest_wall_s = time.monotonic()
             self._seq += 1
             self._cond.notify_all()
+        if restore is not None:
+            self._send_restore(restore)
         for listener in self.listeners:
             listener(reading)
 

@@ -295,12 +295,14 @@ class HydraulicActuators:
         """Bring one drive back after a hang, a firmware restart, a watchdog or an
         overpressure stop; returns what was done.
 
-        Refused (:class:`~handctl.errors.HardwareFault`, recoverable: the next attempt
-        may succeed) while the node's feedback is not fresh: a node still hung or
-        silent cannot be judged, so nothing is sent to it but the hold it already has.
-        Does not wait for it (a wait would stall every drive of the bus, whose owner
-        thread runs this, and in lock-step the node answers only when the clock moves).
-        Then: what a restart lost is put back (:meth:`HydraulicDrive.restore`: the
+        While the node's feedback is not fresh (still hung or silent) it cannot be
+        judged: the drive is put on hold (velocity 0, which a hung node may still
+        take), the restore is left to the drive's first fresh frame
+        (:meth:`HydraulicDrive.restore_when_back`), and this raises
+        :class:`~handctl.errors.HardwareFault` (recoverable) saying so. It does not
+        wait for the node: a wait would stall every drive of the bus, whose owner
+        thread runs this, and in lock-step the node answers only when the clock moves.
+        With fresh feedback: what a restart lost is put back (:meth:`HydraulicDrive.restore`: the
         command watchdog the host had set, a rate filter without the gap), and the
         drive holds where it is, enabled (velocity 0: the setpoint is the present
         position, no jump). A new command clears the node's watchdog state. The
@@ -312,7 +314,10 @@ class HydraulicActuators:
         st = self._state[joint]
         why = st.drive.feedback_problem()
         if why:
-            raise HardwareFault(f"not recovered: feedback {why}", device=self.device,
+            st.drive.restore_when_back()
+            self._hold_joint(joint)
+            raise HardwareFault(f"not recovered yet: feedback {why}; holding, restored when "
+                                "it sends fresh frames again", device=self.device,
                                 unit=joint, recoverable=True)
         done = st.drive.restore()
         self._hold_joint(joint)

@@ -42,11 +42,19 @@ class DriveConfigPart:
     _node_enabled_seen: bool
     lost: str
     watchdog_s: float | None
+    #: a restore asked for while the node was not answering: done when it counts again
+    _restore_pending: bool = False
+    #: the DriveConfig counter of that restore, until its ack arrives
+    _restore_counter: int | None = None
 
     def on_config_ack(self, frame: ConfigAckFrame) -> None:
         """Keep the node's acknowledgement of a DriveConfig (see :meth:`set_watchdog`)."""
         with self._cond:
             self._config_ack = frame
+            if frame.counter == self._restore_counter:
+                self._restore_counter = None
+                self.lost = ""
+                self.watchdog_s = frame.watchdog_ms / 1000.0 if frame.watchdog_ms else None
             self._cond.notify_all()
 
     def set_watchdog(self, timeout_s: float | None, *, wait_s: float = 0.5) -> float | None:
@@ -113,6 +121,8 @@ class DriveConfigPart:
         a setpoint where the drive is are the caller's next command (a hold).
         """
         done = []
+        with self._cond:
+            self._restore_pending = False
         if self.watchdog_s is not None:
             accepted = self.set_watchdog(self.watchdog_s)
             done.append(f"watchdog {accepted} s restored")
@@ -121,3 +131,29 @@ class DriveConfigPart:
             self.lost = ""
         done.append("rate filter restarted")
         return ", ".join(done)
+
+    def restore_when_back(self) -> None:
+        """Ask for :meth:`restore` as soon as the node sends fresh frames again (it is
+        hung or silent now). The reader thread then restarts the rate filter and sends
+        the watchdog without waiting; :attr:`lost` clears when the node acknowledges."""
+        with self._cond:
+            self._restore_pending = True
+
+    def _take_restore(self) -> tuple[int, bytes] | None:
+        """On a fresh frame (called with the lock held): a pending restore's rate filter
+        restart, and its DriveConfig to send once the lock is released (None: none)."""
+        if not self._restore_pending:
+            return None
+        self._restore_pending = False
+        self._kalman.reset()
+        if self.watchdog_s is None:
+            self.lost = ""
+            return None
+        self._config_counter = (self._config_counter + 1) % COUNTER_MODULO
+        self._restore_counter = self._config_counter
+        ms = math.ceil(self.watchdog_s * 1000.0)
+        return encode_config(ConfigFrame(self.node, ms, self._config_counter))
+
+    def _send_restore(self, frame: tuple[int, bytes]) -> None:
+        with self._send_lock:
+            self.network.bus.send(*frame)

@@ -234,49 +234,77 @@ def _ticking(b: Bench):
     return run()
 
 
+def _hang(b: Bench, node_id: int = 1) -> float:
+    """Arm the watchdog (0.2 s), hold 8 N on f1_basic_1, then hang its node for longer
+    than ``hung_after_frames``; returns the piston estimate before the hang."""
+    b.step(2)
+    with _ticking(b):
+        assert b.act.arm_watchdog(0.2) == pytest.approx(0.2)
+    b.act.command({"f1_basic_1": Setpoint(effort=8.0)})
+    b.step(100)
+    x_before = float(b.act.read(time.monotonic() + 0.05).position[0])
+    b.station.nodes[node_id].stale = True
+    b.step(b.drives["f1_basic_1"].settings.hung_after_frames + 2)
+    s = b.act.read(time.monotonic() + 0.02)
+    hung = [f for f in s.faults if f.joint == "f1_basic_1" and f.kind == "hardware"]
+    assert hung and hung[0].recoverable and "hung" in hung[0].message, s.faults
+    return x_before
+
+
+def _restored(b: Bench, x_before: float) -> None:
+    node = b.station.nodes[1]
+    assert node.command_timeout_s == pytest.approx(0.2)   # the armed watchdog, again
+    assert node.enabled and b.station.plants[1].motor_setpoint_m_s == 0.0  # held
+    s = b.act.read(time.monotonic() + 0.05)
+    assert not [f for f in s.faults if f.kind == "hardware"], s.faults
+    # the estimate continues where it was (the rack did not move): no jump
+    assert abs(s.position[0] - x_before) < 2e-4, (s.position[0], x_before)
+
+
 def test_a_hung_then_restarted_node_is_a_recoverable_fault_until_recover_restores_it():
     """Frozen for ``hung_after_frames`` -> a recoverable hardware fault (not just stale
-    data); ``recover`` refuses while the node is still hung; the node's restart (it
-    reports disabled while enabled, its watchdog back at the power-on 0.5 s) is a
-    recoverable hardware fault too, until ``recover`` sends the armed watchdog again
-    and holds the drive enabled where it is. Was: a stale warning only, and ``recover``
+    data); the node's restart (disabled, its watchdog back at the power-on 0.5 s) keeps
+    a recoverable hardware fault until ``recover`` sends the armed watchdog again and
+    holds the drive enabled where it is. Was: a stale warning only, and ``recover``
     neither noticed the restart nor restored the watchdog."""
-    from handctl.errors import HardwareFault
     b = Bench()
     try:
-        b.step(2)
-        with _ticking(b):
-            assert b.act.arm_watchdog(0.2) == pytest.approx(0.2)
-        b.act.command({"f1_basic_1": Setpoint(effort=8.0)})
-        b.step(100)
+        x_before = _hang(b)
         node = b.station.nodes[1]
-        x_before = b.act.read(time.monotonic() + 0.05).position[0]
-        node.stale = True
-        b.step(b.drives["f1_basic_1"].settings.hung_after_frames + 2)
-        s = b.act.read(time.monotonic() + 0.02)
-        hung = [f for f in s.faults if f.joint == "f1_basic_1" and f.kind == "hardware"]
-        assert hung and hung[0].recoverable and "hung" in hung[0].message, s.faults
-        with pytest.raises(HardwareFault, match="not recovered"):
-            b.act.recover("f1_basic_1")
         node.restart()
         assert node.command_timeout_s == pytest.approx(0.5)  # its power-on setting
         b.step(3)
         s = b.act.read(time.monotonic() + 0.05)
-        restarted = [f for f in s.faults if f.joint == "f1_basic_1" and f.kind == "hardware"]
+        lost = [f for f in s.faults if f.joint == "f1_basic_1" and f.kind == "hardware"]
         # the restart's "disabled" may be hidden by the hold already in flight: the hang
         # alone says the node may have lost its settings
-        assert restarted and restarted[0].recoverable and "recover restores" in \
-            restarted[0].message, s.faults
+        assert lost and lost[0].recoverable and "recover restores" in lost[0].message, \
+            s.faults
         with _ticking(b):
             done = b.act.recover("f1_basic_1")
         assert "watchdog 0.2 s restored" in done and "holding where it is" in done, done
-        assert node.command_timeout_s == pytest.approx(0.2)
         b.step(3)
-        assert node.enabled and b.station.plants[1].motor_setpoint_m_s == 0.0
-        s = b.act.read(time.monotonic() + 0.05)
-        assert not [f for f in s.faults if f.kind == "hardware"], s.faults
-        # the estimate continues where it was (the rack did not move): no jump
-        assert abs(s.position[0] - x_before) < 2e-4, (s.position[0], x_before)
+        _restored(b, x_before)
+    finally:
+        b.close()
+
+
+def test_a_recover_while_the_node_hangs_restores_it_when_it_comes_back():
+    """``recover`` on a node still hung refuses (recoverable), holds, and leaves the
+    restore to the node's first fresh frame: after its restart the watchdog is back at
+    0.2 s and no fault remains, with no second ``recover`` (the supervisor's recovery
+    tries once; the node may come back later within its timeout)."""
+    from handctl.errors import HardwareFault
+    b = Bench()
+    try:
+        x_before = _hang(b)
+        with pytest.raises(HardwareFault, match="not recovered yet.*restored when"):
+            b.act.recover("f1_basic_1")
+        b.step(10)   # still hung
+        assert b.station.nodes[1].command_timeout_s == pytest.approx(0.2)
+        b.station.nodes[1].restart()
+        b.step(5)    # fresh frames: the DriveConfig goes out, the node acknowledges
+        _restored(b, x_before)
     finally:
         b.close()
 
