@@ -298,7 +298,7 @@ def test_a_recover_while_the_node_hangs_restores_it_when_it_comes_back():
     b = Bench()
     try:
         x_before = _hang(b)
-        with pytest.raises(HardwareFault, match="not recovered yet.*restored when"):
+        with pytest.raises(HardwareFault, match=r"not recovered yet.*restored when"):
             b.act.recover("f1_basic_1")
         b.step(10)   # still hung
         assert b.station.nodes[1].command_timeout_s == pytest.approx(0.2)
