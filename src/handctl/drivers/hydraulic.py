@@ -311,6 +311,10 @@ class HydraulicDrive(DriveConfigPart):
 
     def _send(self, mode: DriveMode, setpoint: float, enable: bool) -> None:
         with self._send_lock:
+            if enable and not self._host_enabled:
+                # a restart is a disabled report after the node was seen enabled *since
+                # this enable*: a disable and an enable close together must not look like one
+                self._node_enabled_seen = False
             self._host_enabled = enable
             self._cmd_counter = (self._cmd_counter + 1) % COUNTER_MODULO
             try:
