@@ -57,10 +57,6 @@ def rig(request: pytest.FixtureRequest, hil_target: Any,
 #: a test not named here runs. The sequence itself completes (lock-step:
 #: test_tum_lockstep.py; through the daemon: this file's sequence test).
 TUM_OPEN: dict[str, str] = {
-    "overload": "after a hung drive (stuck) is released again (unstick), the supervisor's "
-                "safe state refuses release while the drive's rolling counter still reads "
-                "frozen (\"release: hand is in safe: f2_middle: stale\"): the tum recovery "
-                "from a hung drive is not done (docs/hand_sequences.md)",
 }
 
 
