@@ -165,11 +165,17 @@ def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep,
     hung) but within ``recover_timeout_s`` (2 s): the drive restores itself on its first
     fresh frame, as that refused ``recover`` asked."""
     _grasp(tum)
-    tum.run_until(lambda: not tum.truth()["object"]["supported"], 6.0)
+    door = tum.sim.backdoor
+    # the fingers alone hold the object: its support is taken away now (the world lets
+    # go by itself once all pistons are still for 0.3 s; a hold that hunts can delay that
+    # past any bound: seen in 1 of ~10 lock-step runs, and in the daemon's sequence test)
     for _ in range(round(0.3 / tum.period_s)):
         tum.step()
+    door.call("world.release")
+    for _ in range(round(0.3 / tum.period_s)):
+        tum.step()
+    assert not tum.truth()["object"]["supported"]
     before = np.array(tum.truth()["object"]["position_m"])
-    door = tum.sim.backdoor
     door.call("fault", fault="stuck", joint="f2_middle")
     tum.run_until(lambda: tum.state() == "safe", 1.0)
     reason = tum.supervisor.status()["reason"]
