@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 from lockstep import Lockstep
 
+from handctl.errors import HardwareFault
+
 pytestmark = pytest.mark.backdoor("can")
 
 #: the commanded move: 2 mm towards the palm (up: the palm faces down, gravity is +z)
@@ -139,3 +141,65 @@ def test_no_contact_is_reported_when_the_object_is_out_of_reach() -> None:
         assert not rig.truth()["contacts"]
     finally:
         rig.close()
+
+
+@pytest.mark.parametrize("hung_s", [0.1, 0.8], ids=["back-before-the-recover",
+                                                    "back-after-a-refused-recover"])
+def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep,
+                                                               hung_s: float) -> None:
+    """A drive node whose firmware hangs while the hand holds (``stuck``: frozen status,
+    frozen counter) -> the safe state naming the drive as hung; when it comes back
+    (``unstick``: its own watchdog restarted it, so it reports disabled) the supervisor's
+    recovery (``recover``: the node enabled again, holding where it is) resumes the hold
+    with every fingertip still on the object, and the release works.
+
+    Was: the frozen counter was only stale data; the supervisor sat in its safe state
+    with nothing to recover (then latched a stop), and after the node came back a
+    release was refused ("hand is in safe: f2_middle: stale") or found the node
+    disabled. "Where it is": the object moves less than 1 mm from before the hang to
+    the resumed hold (the hold is velocity 0 on the drives, the setpoints the present
+    estimates; measured 0.0-0.1 mm).
+
+    ``hung_s`` after the safe state the node comes back: before the supervisor's one
+    ``recover`` (``recover_delay_s`` = 0.2 s), or after it was refused (the node still
+    hung) but within ``recover_timeout_s`` (2 s): the drive restores itself on its first
+    fresh frame, as that refused ``recover`` asked."""
+    _grasp(tum)
+    door = tum.sim.backdoor
+    # the fingers alone hold the object: its support is taken away now (the world lets
+    # go by itself once all pistons are still for 0.3 s; a hold that hunts can delay that
+    # past any bound: seen in 1 of ~10 lock-step runs, and in the daemon's sequence test)
+    for _ in range(round(0.3 / tum.period_s)):
+        tum.step()
+    door.call("world.release")
+    for _ in range(round(0.3 / tum.period_s)):
+        tum.step()
+    assert not tum.truth()["object"]["supported"]
+    before = np.array(tum.truth()["object"]["position_m"])
+    door.call("fault", fault="stuck", joint="f2_middle")
+    tum.run_until(lambda: tum.state() == "safe", 1.0)
+    reason = tum.supervisor.status()["reason"]
+    assert "f2_middle" in reason and "hung" in reason, reason
+    refused: list[str] = []
+    for _ in range(round(hung_s / tum.period_s)):  # it stays hung a while
+        try:
+            tum.step()
+        except HardwareFault as exc:  # the recover of a node still hung: as the daemon
+            refused.append(str(exc))  # does, report it and go on
+    assert tum.state() == ("safe" if hung_s < 0.2 else "recovering"), tum.states
+    assert len(refused) == (hung_s > 0.2) and all("not recovered yet" in r for r in refused)
+    door.call("fault", fault="unstick", joint="f2_middle")
+    tum.run_until(lambda: tum.state() == "holding", 2.0)
+    assert tum.states[-4:] == ["fault_hold", "safe", "recovering", "holding"] or \
+        tum.states[-3:] == ["safe", "recovering", "holding"], tum.states
+    for _ in range(round(0.5 / tum.period_s)):
+        tum.step()
+    nodes = door.call("can.nodes")
+    assert nodes["restarts"]["6"] == 1 and nodes["nodes"]["6"] != "disabled", nodes
+    assert tum.state() == "holding", tum.supervisor.status()["status"]
+    after = tum.truth()
+    assert _fingers(after) == {1, 2, 3, 4} and not after["object"]["dropped"]
+    moved_mm = np.linalg.norm(np.array(after["object"]["position_m"]) - before) * 1e3
+    assert moved_mm < 1.0, moved_mm
+    tum.supervisor.request("release", {})
+    tum.run_until(lambda: tum.state() == "idle", 8.0)

@@ -17,6 +17,14 @@ layout is the DBC in ``protocols/hydraulic`` (decoded with cantools there).
   stiction play, characteristics 1-4) giving x_F and F_K; the pressure fed to
   the oil model is corrected for the hose loss, p − h·ẋ_A (h fitted by the
   calibration, see :mod:`handctl.calibration.oil_fit`).
+* A node's firmware that **hangs** (its counter frozen for ``hung_after_frames``:
+  :attr:`HydraulicDrive.hung`) or **restarts** (it reports ``disabled`` while the
+  host had it enabled) is told apart from a glitch: :attr:`HydraulicDrive.lost`
+  says why the node may have lost what the host set (a hung firmware comes back
+  through a restart, whose ``disabled`` a command already in flight may hide), kept
+  until :meth:`HydraulicDrive.restore` puts back the watchdog. The actuator
+  adapter reports both as recoverable hardware faults, which the supervisor's
+  recovery clears.
 * Typed errors: :class:`DriveTimeout` (no fresh sample in time),
   :class:`StaleDataError` (only repeated counters), :class:`DriveValueError`
   (x_A or p outside the sensor's plausible range), and the transport's
@@ -34,6 +42,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import NoReturn
 
+from handctl.drivers.hydraulic_config import COUNTER_MODULO, DriveConfigPart
 from handctl.drivers.hydraulic_network import DriveNetwork
 from handctl.drivers.hydraulic_types import (
     CommandGuard,
@@ -49,16 +58,13 @@ from handctl.drivers.kalman import DriveKalmanFilter, KalmanTuning
 from handctl.errors import LimitError
 from handctl.transports.can_bus import BusOffError, CanSendError
 from protocols.hydraulic.frames import (
-    WATCHDOG_MAX_MS,
     CommandFrame,
     ConfigAckFrame,
-    ConfigFrame,
     DriveMode,
     FrameError,
     ReferenceFrame,
     StatusFrame,
     encode_command,
-    encode_config,
 )
 
 __all__ = ["CommandGuard", "DriveError", "DriveHealth", "DriveNetwork", "DriveReading",
@@ -71,10 +77,8 @@ from protocols.hydraulic.oil_model import (
     OilModelEstimator,
 )
 
-COUNTER_MODULO = 256
 
-
-class HydraulicDrive:
+class HydraulicDrive(DriveConfigPart):
     """Host driver of one drive node: estimates on receipt, commands with limits."""
 
     def __init__(self, network: DriveNetwork, node: int, coefficients: OilCoefficients,
@@ -107,6 +111,14 @@ class HydraulicDrive:
         self._config_counter = 0
         self._config_ack: ConfigAckFrame | None = None
         self._send_lock = threading.Lock()  # laws and callers send from different threads
+        #: the enable flag of the last command sent (False before any)
+        self._host_enabled = False
+        #: the node has reported a state other than disabled since it last was disabled
+        self._node_enabled_seen = False
+        #: why the node may have lost the host's settings ('' if not; see :meth:`restore`)
+        self.lost = ""
+        #: the command watchdog the node last acknowledged, s (None: off or never set)
+        self.watchdog_s: float | None = None
         self.listeners: list[Callable[[DriveReading], None]] = []
         network.attach(self)
 
@@ -120,41 +132,6 @@ class HydraulicDrive:
             while len(self._references) > 32:  # recent samples only: counters wrap at 256
                 self._references.popitem(last=False)
             self._cond.notify_all()
-
-    def on_config_ack(self, frame: ConfigAckFrame) -> None:
-        """Keep the node's acknowledgement of a DriveConfig (see :meth:`set_watchdog`)."""
-        with self._cond:
-            self._config_ack = frame
-            self._cond.notify_all()
-
-    def set_watchdog(self, timeout_s: float | None, *, wait_s: float = 0.5) -> float | None:
-        """Set the node's command watchdog over CAN (DriveConfig); returns what it accepted.
-
-        ``timeout_s`` None or 0 switches it off. The node answers with DriveConfigAck;
-        no answer within ``wait_s`` is a :class:`DriveTimeout`.
-        """
-        ms = 0 if not timeout_s else math.ceil(timeout_s * 1000.0)
-        if not 0 <= ms <= WATCHDOG_MAX_MS:
-            raise LimitError(f"hydraulic drive node {self.node}: watchdog {timeout_s} s "
-                             f"outside 0..{WATCHDOG_MAX_MS / 1000:g} s; not sent",
-                             device="hydraulic drive", unit=f"node {self.node}")
-        with self._cond:
-            self._config_counter = (self._config_counter + 1) % COUNTER_MODULO
-            counter = self._config_counter
-            self._config_ack = None
-        arb, data = encode_config(ConfigFrame(self.node, ms, counter))
-        with self._send_lock:
-            self.network.bus.send(arb, data)
-        deadline = time.monotonic() + wait_s
-        with self._cond:
-            while self._config_ack is None or self._config_ack.counter != counter:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    raise DriveTimeout(self.node, f"no DriveConfigAck within "
-                                                  f"{wait_s * 1e3:.0f} ms (old firmware?)")
-                self._cond.wait(remaining)
-            accepted = self._config_ack.watchdog_ms
-        return accepted / 1000.0 if accepted else None
 
     def reference(self, counter: int, timeout_s: float = 0.02) -> float | None:
         """The external x_F reference (m) sampled with status ``counter``, or None.
@@ -181,6 +158,9 @@ class HydraulicDrive:
                 if delta == 0:
                     h.stale_frames += 1
                     h.stale_run += 1
+                    if h.stale_run == s.hung_after_frames:
+                        self.lost = (f"hung (rolling counter frozen at {frame.counter} for "
+                                     f"{h.stale_run} frames)")
                     self._cond.notify_all()
                     return
                 h.dropped_frames += delta - 1
@@ -199,6 +179,8 @@ class HydraulicDrive:
                 self._cond.notify_all()
                 return
             self._value_error = None
+            self._note_state(frame.state)
+            restore = self._take_restore()
             t_s = self._counts * s.sample_period_s
             if delta > 1:
                 # A gap leaves the play operator's branch uncertain; the Kalman filter
@@ -220,6 +202,8 @@ class HydraulicDrive:
             self._latest_wall_s = time.monotonic()
             self._seq += 1
             self._cond.notify_all()
+        if restore is not None:
+            self._send_restore(restore)
         for listener in self.listeners:
             listener(reading)
 
@@ -327,6 +311,11 @@ class HydraulicDrive:
 
     def _send(self, mode: DriveMode, setpoint: float, enable: bool) -> None:
         with self._send_lock:
+            if enable and not self._host_enabled:
+                # a restart is a disabled report after the node was seen enabled *since
+                # this enable*: a disable and an enable close together must not look like one
+                self._node_enabled_seen = False
+            self._host_enabled = enable
             self._cmd_counter = (self._cmd_counter + 1) % COUNTER_MODULO
             try:
                 arb, data = encode_command(CommandFrame(self.node, mode, setpoint, enable,
