@@ -126,12 +126,15 @@ class Plant:
     def _empty(self, bus: str, t_s: float, kind: FaultKind, message: str) -> Sample:
         """What a bus that did not answer this cycle contributes: its last sample, values
         and their stamps unchanged (the newest data there is, growing older: freshness
-        and the supervisor's degradation judge it by age), with this cycle's fault."""
+        and the supervisor's degradation judge it by age), with this cycle's fault and the
+        hardware faults it reported: a read that did not happen clears none of them (a
+        bus busy with a recovery would otherwise read as recovered the next cycle)."""
         fault = Fault(None, kind, message)
         last = self._last.get(bus)
         if last is None:
             return Sample.empty(t_s, self._joints_of[bus], [fault])
-        return dataclasses.replace(last, faults=(fault,))
+        kept = tuple(f for f in last.faults if f.kind == "hardware")
+        return dataclasses.replace(last, faults=(fault, *kept))
 
     def split(self, setpoints: Mapping[str, Setpoint]) -> dict[str, dict[str, Setpoint]]:
         """Setpoints per bus (already checked with ``hand.check``)."""
