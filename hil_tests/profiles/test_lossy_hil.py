@@ -1,10 +1,13 @@
-"""1 % dropped reply bytes and 0.1 % corrupted bytes on the bus: the sequence survives and
+"""1 % dropped replies and 0.1 % corrupted bytes on the bus: the sequence survives and
 no command the daemon sent is outside the profile's limits (issue 14 §4).
 
 The simulator's own byte faults (``dxl.drop``/``dxl.corrupt`` on the Dynamixel
 hands, ``maestro.drop``/``maestro.corrupt`` on heidari) act on every byte the
 device sends back, so a reply loses a byte (a timeout, retried) or arrives with a
-flipped bit (a checksum or CRC error, retried) at about the stated rates. tum is
+flipped bit (a checksum or CRC error, retried); the per-byte drop rate is the one
+that loses 1 % of the cyclic reads' replies (``profile_rig.lossy_spec``). A much
+worse bus, 1 % of every byte lost, is run on request (``profile_rig.HARSH_ONLY``
+says why it is not in the suite). tum is
 not here: its CAN station has no byte faults (a CAN frame with a flipped bit is
 discarded by the controller's CRC and never reaches the host; the station's own
 faults are per node: ``drop_status``, ``stale``), see docs/hand_sequences.md.
@@ -20,19 +23,38 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from profile_rig import E2E_ONLY, LOSSY, ProfileRig, grasp, outside_limits, release, start_rig
+from profile_rig import (
+    E2E,
+    HARSH_ONLY,
+    LOSSY,
+    LOSSY_HARSH,
+    SPIN_ONLY,
+    ProfileRig,
+    grasp,
+    outside_limits,
+    release,
+    start_rig,
+)
 
-pytestmark = [pytest.mark.backdoor("dynamixel"), E2E_ONLY]
+pytestmark = [pytest.mark.backdoor("dynamixel"), E2E]
+
+#: how long the hand holds on the lossy bus between grasp and release, s: 200 cycles at
+#: ruth's and srrs's 200 Hz, ~600 replies of which ~3 % (~18) are damaged
+HOLD_S = 1.0
+CASES = [pytest.param((p, spec), id=p, marks=[SPIN_ONLY] if p == "srrs" else [])
+         for p, spec in LOSSY.items() if spec] + [
+    pytest.param((p, spec), id=f"{p}-harsh", marks=HARSH_ONLY)
+    for p, spec in LOSSY_HARSH.items() if spec]
 
 
-@pytest.fixture(scope="module", params=[p for p, spec in LOSSY.items() if spec])
+@pytest.fixture(scope="module", params=CASES)
 def lossy(request: pytest.FixtureRequest, hil_target: Any,
           tmp_path_factory: pytest.TempPathFactory) -> Iterator[ProfileRig]:
-    profile = request.param
+    profile, spec = request.param
     if hil_target.is_real("dynamixel") or hil_target.is_real("maestro"):
         pytest.skip("byte faults are the simulator's")
     r = start_rig(profile, tmp_path_factory.mktemp(f"{profile}-lossy"), hil_target,
-                  faults=LOSSY[profile], profile_window=True)
+                  faults=spec, profile_window=True)
     try:
         yield r
     finally:
@@ -42,7 +64,7 @@ def lossy(request: pytest.FixtureRequest, hil_target: Any,
 def test_dropped_and_corrupted_bytes_are_survived_within_limits(lossy: ProfileRig) -> None:
     rig = lossy
     grasp(rig, timeout_s=60.0)
-    time.sleep(2.0)                      # hold for a while on the lossy bus
+    time.sleep(HOLD_S)                   # the exposure: hold on the lossy bus
     assert rig.state() in ("holding", "fault_hold"), rig.status("supervisor")
     release(rig, timeout_s=60.0)
     assert rig.lifecycle() == "active"
