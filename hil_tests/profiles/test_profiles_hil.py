@@ -207,7 +207,9 @@ def test_the_full_sequence_succeeds_with_the_object_where_planned(rig: ProfileRi
 def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -> None:
     """Dynamixel hands: Overheating (a hardware error in the Shutdown mask: torque
     off) on a held joint -> the safe state with the joint and the fault named, then
-    the supervisor's recovery (reboot, mode and torque restored). tum: a drive whose
+    the supervisor's recovery (reboot, mode and torque restored; on a loaded machine the
+    daemon's staleness backstop may fault it first, and `recover` brings it back). tum:
+    a drive whose
     firmware hangs (``stuck``: frozen data) -> the safe state naming it; ``unstick``
     and a new grasp recover. heidari: the Maestro has no per-servo fault to report
     (no feedback at all); its hardware fault is a controller that stops answering
@@ -237,12 +239,25 @@ def test_an_overload_mid_grasp_is_safe_reported_and_recovered(rig: ProfileRig) -
     if fault == "mute":
         rig.backdoor("fault", fault="unmute", **target)
     if fault in ("overload", "overheat"):
-        # the supervisor reboots the overloaded servo and resumes or aborts to opening
-        rig.wait(lambda: rig.state() in ("holding", "releasing", "idle"), 30.0,
-                 "the recovery")
-        events = rig.status("supervisor")["supervisor"]["detail"]["events"]
-        assert any("recover" in e["message"] or "reboot" in e["message"] for e in events), \
-            [e["message"] for e in events]
+        # The supervisor reboots the servo and resumes or aborts to opening. On a loaded
+        # machine the reboot and restore can outlast the daemon's staleness backstop (no
+        # fresh feedback for 0.5 s, --stale-fault): the daemon then faults, torque off,
+        # naming the stale joints, and `recover` (_ready, below) brings the hand back
+        # active: a safe end with the reason, which a user recovers from with one call
+        # (1 run of 6 at load 7-8 with the unit suite beside it). Any other fault fails.
+        def recovered() -> bool:
+            s = rig.status("supervisor", "lifecycle")
+            return s["lifecycle"]["state"] == "fault" or \
+                s["supervisor"]["detail"]["state"] in ("holding", "releasing", "idle")
+        rig.wait(recovered, 30.0, "the recovery")
+        life = rig.status("lifecycle")["lifecycle"]
+        if life["state"] == "fault":
+            why = str(life.get("reason"))
+            assert "feedback stale" in why and joint in why, why
+        else:
+            events = rig.status("supervisor")["supervisor"]["detail"]["events"]
+            assert any("recover" in e["message"] or "reboot" in e["message"]
+                       for e in events), [e["message"] for e in events]
     elif fault == "stuck":
         rig.backdoor("fault", fault="unstick", **target)
     _ready(rig)
