@@ -228,6 +228,24 @@ class ProfileRig:
             return bool(seen) and state == then
         self.wait(done, timeout_s, f"{through}, then {then}")
 
+    def starved(self) -> str | None:
+        """Why the supervisor is in its safe state for a starved process, or None: every
+        joint's data too old at once ("Safe state - f1_basic_1: data 0.252 s old; ...
+        f4_middle: data 0.245 s old"), the daemon and simulator not scheduled for the
+        supervisor's 0.25 s (its safe state by design; one joint or one bus stale is not
+        this), on a machine with more runnable work than cores (1-minute load average >=
+        the core count): a bus or simulator that hangs on a quiet machine looks the same
+        to the daemon and is not excused."""
+        sup = self.status("supervisor")["supervisor"]
+        text = str(sup["status"])
+        load = os.getloadavg()[0]
+        cores = os.cpu_count() or 1
+        if sup["detail"]["state"] != "safe" or load < cores:
+            return None
+        if all(f"{name}: data " in text for name in self.limits()):
+            return f"{text} (load average {load:.1f} on {cores} cores)"
+        return None
+
     def limits(self) -> dict[str, dict[str, Any]]:
         """Joint limits the daemon reports (``status`` hand.joints), by joint."""
         joints = self.status("hand")["hand"]["joints"]

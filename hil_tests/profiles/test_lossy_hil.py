@@ -39,7 +39,7 @@ from profile_rig import (
 pytestmark = [pytest.mark.backdoor("dynamixel"), E2E]
 
 #: how long the hand holds on the lossy bus between grasp and release, s: 200 cycles at
-#: ruth's and srrs's 200 Hz, ~600 replies of which ~3 % (~18) are damaged
+#: ruth's and srrs's 200 Hz (ruth: ~600 replies, ~3 % = ~18 of them damaged)
 HOLD_S = 1.0
 CASES = [pytest.param((p, spec), id=p, marks=[SPIN_ONLY] if p == "srrs" else [])
          for p, spec in LOSSY.items() if spec] + [
