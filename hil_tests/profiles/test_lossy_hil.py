@@ -5,8 +5,8 @@ The simulator's own byte faults (``dxl.drop``/``dxl.corrupt`` on the Dynamixel
 hands, ``maestro.drop``/``maestro.corrupt`` on heidari) act on every byte the
 device sends back, so a reply loses a byte (a timeout, retried) or arrives with a
 flipped bit (a checksum or CRC error, retried); the per-byte drop rate is the one
-that loses 1 % of the cyclic reads' replies (``profile_rig.lossy_spec``). A much
-worse bus, 1 % of every byte lost, is run on request (``profile_rig.HARSH_ONLY``
+that loses 1 % of the cyclic reads' replies (``e2e_cases.lossy_spec``). A much
+worse bus, 1 % of every byte lost, is run on request (``e2e_cases.HARSH_ONLY``
 says why it is not in the suite). tum is
 not here: its CAN station has no byte faults (a CAN frame with a flipped bit is
 discarded by the controller's CRC and never reaches the host; the station's own
