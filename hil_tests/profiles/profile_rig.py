@@ -30,8 +30,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import pytest
 import tomlkit
+from e2e_cases import (
+    E2E,
+    HARSH_ONLY,
+    KIND,
+    LOSSY,
+    LOSSY_HARSH,
+    OPT_IN,
+    PROFILES,
+    SPIN_ONLY,
+)
 
 from handctl.daemon.client import ApiError, DaemonClient
 from handctl.daemon.telemetry import read_recording
@@ -40,20 +49,6 @@ from handctl.demo.session import (
     SimulatedHandProcess,
     resolve_profile,
 )
-
-PROFILES = ("ruth", "srrs", "heidari", "tum")
-#: the HIL device kind of each profile's bus (``hil_rig.KINDS``) and its bus name
-KIND = {"ruth": ("dynamixel", "dxl"), "srrs": ("dynamixel", "dxl"),
-        "heidari": ("maestro", "maestro"), "tum": ("can", "can")}
-#: the simulator's byte faults of each bus for "1 % dropped replies, 0.1 % corrupted
-#: bytes" (the Dynamixel and Maestro devices lose or flip bytes of their replies; the CAN
-#: station has no byte faults: the equivalent is a share of dropped status frames, which it
-#: does not offer per probability, so tum gets none here)
-LOSSY = {"ruth": "dxl.drop=0.01,dxl.corrupt=0.001,dxl.seed=7",
-         "srrs": "dxl.drop=0.01,dxl.corrupt=0.001,dxl.seed=7",
-         "heidari": "maestro.drop=0.01,maestro.corrupt=0.001,maestro.seed=7",
-         "tum": None}
-
 
 #: the reply window's host latency the daemon gets against the *simulated* hand, ms, where
 #: the profile's (2 ms: a USB adapter's latency timer) is too tight: the simulator is a
@@ -181,6 +176,39 @@ class ProfileRig:
                 self.wait(lambda: self.state() != leave_first, 2.0, f"leaving {leave_first}")
         self.wait(lambda: self.state() == state, timeout_s, f"state {state}")
 
+    def wait_through(self, through: str, then: str, timeout_s: float = 30.0) -> None:
+        """Wait until the supervisor has been in ``through`` and is now in ``then``: a
+        motion request (``rotate``, ``move_to``) is judged after the motion, not after a
+        transient hold it met on the way (``holding -> fault_hold -> holding`` before the
+        rotation started had passed :meth:`wait_state` with ``leave_first``, and the
+        object was measured before it turned)."""
+        seen: list[bool] = []
+
+        def done() -> bool:
+            state = self.state()
+            if state == through:
+                seen.append(True)
+            return bool(seen) and state == then
+        self.wait(done, timeout_s, f"{through}, then {then}")
+
+    def starved(self) -> str | None:
+        """Why the supervisor is in its safe state for a starved process, or None: every
+        joint's data too old at once ("Safe state - f1_basic_1: data 0.252 s old; ...
+        f4_middle: data 0.245 s old"), the daemon and simulator not scheduled for the
+        supervisor's 0.25 s (its safe state by design; one joint or one bus stale is not
+        this), on a machine with more runnable work than cores (1-minute load average >=
+        the core count): a bus or simulator that hangs on a quiet machine looks the same
+        to the daemon and is not excused."""
+        sup = self.status("supervisor")["supervisor"]
+        text = str(sup["status"])
+        load = os.getloadavg()[0]
+        cores = os.cpu_count() or 1
+        if sup["detail"]["state"] != "safe" or load < cores:
+            return None
+        if all(f"{name}: data " in text for name in self.limits()):
+            return f"{text} (load average {load:.1f} on {cores} cores)"
+        return None
+
     def limits(self) -> dict[str, dict[str, Any]]:
         """Joint limits the daemon reports (``status`` hand.joints), by joint."""
         joints = self.status("hand")["hand"]["joints"]
@@ -256,8 +284,8 @@ def running(profile: str, tmp: Path, hil_target: Any, **kw: Any) -> Iterator[Pro
         rig.stop()
 
 
-def grasp(rig: ProfileRig, timeout_s: float = 40.0) -> None:
-    """Request the profile's grasp and wait until it holds."""
+def start_grasp(rig: ProfileRig) -> None:
+    """Request the profile's grasp and wait until the hand has left ``idle``."""
     rig.wait(lambda: rig.state() == "idle", 20.0, "idle before the grasp")
     for _attempt in range(3):
         # an accepted request is dropped if the hand is in a (transient) hold when it
@@ -266,7 +294,13 @@ def grasp(rig: ProfileRig, timeout_s: float = 40.0) -> None:
         rig.request("grasp", {})
         with contextlib.suppress(AssertionError):
             rig.wait(lambda: rig.state() != "idle", 3.0, "the grasp starting")
-            break
+            return
+    rig.wait(lambda: rig.state() != "idle", 0.0, "the grasp starting (asked 3 times)")
+
+
+def grasp(rig: ProfileRig, timeout_s: float = 40.0) -> None:
+    """Request the profile's grasp and wait until it holds."""
+    start_grasp(rig)
     rig.wait_state("holding", timeout_s)
 
 
@@ -306,17 +340,6 @@ def kill_hard(rig: ProfileRig) -> int | None:
     return rig.daemon.stop(signal.SIGKILL, timeout_s=10.0)
 
 
-__all__ = ["KIND", "LOSSY", "PROFILES", "ApiError", "ProfileRig", "grasp", "kill_hard",
-           "outside_limits", "release", "running", "start_rig", "toml_limits_rad"]
-
-
-#: The per-profile end-to-end tests through the daemon (test_profiles_hil.py,
-#: test_lossy_hil.py) are not yet reliable on a 2-core machine running the whole suite:
-#: their outcome depends on the machine's load (late reads push the supervisors into
-#: their staged holds, and several profiles do not recover from every one yet). They
-#: are run on request, and their last results are in docs/hand_sequences.md and the
-#: issue note; the suite shows them as skipped with this reason, not as passed.
-E2E = os.environ.get("HANDCTL_PROFILES_E2E") == "1"
-E2E_ONLY = pytest.mark.skipif(
-    not E2E, reason="per-profile end-to-end runs are load-dependent on 2 cores and not yet "
-    "reliable (docs/hand_sequences.md); run them with HANDCTL_PROFILES_E2E=1")
+__all__ = ["E2E", "HARSH_ONLY", "KIND", "LOSSY", "LOSSY_HARSH", "OPT_IN", "PROFILES",
+           "SPIN_ONLY", "ApiError", "ProfileRig", "grasp", "kill_hard", "outside_limits",
+           "release", "running", "start_grasp", "start_rig", "toml_limits_rad"]
