@@ -1,25 +1,35 @@
-"""Where one Dynamixel transaction's time goes, host and simulator; prints one JSON object.
+"""Where one Dynamixel control cycle's time goes, host and simulator; prints one JSON object.
 
     .venv/bin/python tools/trace_dynamixel_reply.py [--servos 3|16] [--cycles 2000]
+                                                    [--set module.ATTR=value,...]
 
-A simulated bus (XM430-W350, Return Delay Time 0; 3 servos at 1 Mbps or 16 at
-4 Mbps) runs in a child process with its pty endpoint instrumented (every chunk
-read, every reply handed over, every write to the pty stamped with
-``time.monotonic()``, one clock for every process of the machine); the host runs
-handctl's group read (Present Position; for 16 servos FAST_SYNC_READ of current,
-velocity and position) and group write in this process, stamping each request it
-writes and each reply it has. Per cycle (p50 / mean / p90, µs):
+A simulated bus (XM430-W350, Return Delay Time 0; 3 servos at 1 Mbps with
+SYNC_READ of Present Position, or 16 at 4 Mbps with FAST_SYNC_READ of current,
+velocity and position) runs in a child process with its pty endpoint
+instrumented (every chunk read, every reply handed over with its modelled
+start and end on the wire, every write to the pty, stamped with
+``time.monotonic()``: one clock for every process of the machine); the host
+runs handctl's group read and group write in this process, stamping each
+request it writes and each reply it has. ``--set`` changes module constants in
+both processes first (a variant to compare, e.g.
+``firmware_sim.transports.pty_serial.RX_SPIN_S=0``).
 
-* ``host_write_to_sim_read``: the request written -> the simulator's reader has it
-  (the reader's wake-up);
-* ``sim_read_to_reply_ready``: -> the reply built (decoding, physics catch-up, the
-  firmware's work) and handed to the pty;
-* ``host_write_to_last_byte``: -> the reply's last byte written by the simulator
-  (the wire time of request and reply is the floor: ``wire_us``);
-* ``last_byte_to_host``: -> the host has the whole reply (the host's wake-up).
+``cycle_us`` splits each cycle (from the host having one reply to having the
+next) into four consecutive spans that add up to it (p50 / mean / p90, µs):
 
-Also the CPU per cycle of each process. The machine is shared: the figures are
-what this load gives (``load``), compare them in one run.
+* ``host_work``: the host has the reply -> its SYNC_WRITE written (decoding, the
+  control law, encoding: the host's work in series with the wire);
+* ``sim_wake``: -> the simulator's reader has the first bytes (its wake-up);
+* ``sim_span``: -> the reply's last byte written to the pty; the wire time of
+  SYNC_WRITE, request, turnarounds and reply is its floor (``ideal_sim_span_us``),
+  ``sim_excess`` what the simulator added to it;
+* ``host_wake``: -> the host has the whole reply (its wake-up and read).
+
+Besides: ``reply_ready_after_modelled_start`` (the reply built after the instant
+it should have started on the wire: the simulator's processing on the critical
+path when positive), ``last_byte_after_modelled_end`` (the pacing's
+overshoot), and each process's CPU per cycle. The machine is shared: the
+figures are what this load gives (``load``); compare variants in one run.
 """
 
 from __future__ import annotations
@@ -36,21 +46,36 @@ from pathlib import Path
 from typing import Any
 
 from handctl.drivers.dynamixel import DynamixelBus
+from protocols.dynamixel.wire import sync_write_length
 
 CHILD = r'''
 import json, signal, sys, time, os
+sys.path.insert(0, sys.argv[5])
+from trace_settings import apply
+apply(sys.argv[4])
 import firmware_sim.transports.pty_serial as ps
 from firmware_sim.devices.dynamixel import SimulatedDynamixelBus
 ids, baud, out = json.loads(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
-rec = {"read": [], "ready": [], "written": []}
+rec = {"read": [], "idle": [], "ready": [], "start": [], "end": [], "written": []}
 E = ps.PtySerialEndpoint
 handle, chain, here, write = E._handle_chunk, E.send_chain, E.transmit_here, E._write_master
+def _note(self, parts):
+    rec["ready"].append(time.monotonic())
+    t, bt = self._line_free, self.byte_time_s
+    first = None
+    for at, data in parts:
+        t = max(at, t)
+        first = t if first is None else first
+        t += len(data) * bt
+    rec["start"].append(first)
+    rec["end"].append(t)
 def _handle(self, chunk):
     rec["read"].append(time.monotonic()); handle(self, chunk)
+    rec["idle"].append(time.monotonic())
 def _chain(self, parts):
-    rec["ready"].append(time.monotonic()); chain(self, parts)
+    _note(self, parts); chain(self, parts)
 def _here(self, parts):
-    rec["ready"].append(time.monotonic()); return here(self, parts)
+    _note(self, parts); return here(self, parts)
 def _write(self, data):
     write(self, data); rec["written"].append(time.monotonic())
 E._handle_chunk, E.send_chain, E.transmit_here, E._write_master = _handle, _chain, _here, _write
@@ -78,72 +103,134 @@ def _stats(values: list[float]) -> dict[str, float] | None:
             "p90": round(s[int(0.9 * (len(s) - 1))] * 1e6, 1)}
 
 
-def trace(n: int, cycles: int) -> dict[str, Any]:
+def _host_cycles(path: str, baud: int, ids: list[int], items: list[str], fast: bool,
+                 cycles: int) -> dict[str, Any]:
+    """Run the host's cycles on the simulator at ``path``; its stamps and figures."""
+    with DynamixelBus(f"serial:{path}?baud={baud}", baud, host_latency_s=0.05) as bus:
+        bus.return_delay_s = 0.0
+        reader = bus.group_reader(ids, items, fast=fast)
+        writer = bus.group_writer(ids, "Goal Position")
+        reader.read()
+        goals = reader.column("Present Position").copy()
+        for _ in range(50):
+            reader.read()
+            writer.write(goals)
+        port = bus.port
+        plain_write = port.write
+        sent: list[float] = []
+
+        def stamped(data: bytes | bytearray | memoryview) -> None:
+            sent.append(time.monotonic())
+            plain_write(data)
+
+        port.write = stamped  # type: ignore[method-assign, unused-ignore]
+        plain_read = port.read_into
+        has: list[float] = []
+
+        def stamped_read(buf: memoryview, want: int, until: float) -> int:
+            n = plain_read(buf, want, until)
+            has.append(time.monotonic())
+            return n
+
+        port.read_into = stamped_read  # type: ignore[method-assign, unused-ignore]
+        got: list[float] = []
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        for _ in range(cycles):
+            reader.read()
+            got.append(time.monotonic())
+            writer.write(goals)
+        wall = time.perf_counter() - wall0
+        host_cpu = time.process_time() - cpu0
+        request = reader._request
+        cycle_bytes = (len(request.data) + request.reply_bytes
+                       + sync_write_length(len(ids), 4))
+        ideal = cycle_bytes * port.byte_time_s + request.turnarounds * _t_proc()
+        failures = bus.stats.timeouts + bus.stats.corrupt
+    return {"sent": sent, "got": got, "has": has, "wall": wall, "cpu": host_cpu, "ideal": ideal,
+            "failures": failures}
+
+
+def _t_proc() -> float:
+    from firmware_sim.devices.dynamixel.models import model_number, servo_model
+
+    return servo_model(model_number("XM430-W350", 2)).processing_time_s
+
+
+def trace(n: int, cycles: int, settings: str = "") -> dict[str, Any]:
+    """One traced run of ``cycles`` cycles with ``n`` servos (3 or 16)."""
     baud = 1_000_000 if n == 3 else 4_000_000
     ids = [1, 2, 3] if n == 3 else list(range(16))
     items = (["Present Position"] if n == 3
              else ["Present Current", "Present Velocity", "Present Position"])
-    root = str(Path(__file__).resolve().parent.parent)
+    here = str(Path(__file__).resolve().parent)
+    root = str(Path(here).parent)
     with tempfile.TemporaryDirectory(prefix="handctl-trace-") as tmp:
         out = os.path.join(tmp, "sim.json")
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             p for p in (root, os.environ.get("PYTHONPATH")) if p))
-        child = subprocess.Popen([sys.executable, "-c", CHILD, json.dumps(ids), str(baud), out],
-                                 stdout=subprocess.PIPE, text=True, env=env)
+        child = subprocess.Popen([sys.executable, "-c", CHILD, json.dumps(ids), str(baud), out,
+                                  settings, here], stdout=subprocess.PIPE, text=True, env=env)
         try:
             assert child.stdout is not None
             path = child.stdout.readline().strip()
-            with DynamixelBus(f"serial:{path}?baud={baud}", baud, host_latency_s=0.05) as bus:
-                bus.return_delay_s = 0.0
-                reader = bus.group_reader(ids, items, fast=n > 3)
-                writer = bus.group_writer(ids, "Goal Position")
-                reader.read()
-                goals = reader.column("Present Position").copy()
-                for _ in range(50):
-                    reader.read()
-                    writer.write(goals)
-                port = bus.port
-                plain_write = port.write
-                sent: list[float] = []
-
-                def stamped(data: bytes | bytearray | memoryview) -> None:
-                    sent.append(time.monotonic())
-                    plain_write(data)
-
-                port.write = stamped  # type: ignore[method-assign, unused-ignore]
-                got: list[float] = []
-                cpu0, wall0 = time.process_time(), time.perf_counter()
-                for _ in range(cycles):
-                    reader.read()
-                    got.append(time.monotonic())
-                    writer.write(goals)
-                wall = time.perf_counter() - wall0
-                host_cpu = time.process_time() - cpu0
-                wire_s = (len(reader._request.data) + reader._request.reply_bytes) \
-                    * port.byte_time_s
+            if not path:
+                raise RuntimeError("the simulator child did not start (see its stderr)")
+            host = _host_cycles(path, baud, ids, items, n > 3, cycles)
         finally:
             child.terminate()
             child.wait(10)
         with open(out) as f:
             rec = json.load(f)
-    read, ready, written = rec["read"], rec["ready"], rec["written"]
-    d_read, d_ready, d_last, d_host = [], [], [], []
-    for k in range(cycles):
-        t = sent[2 * k]  # the read request of cycle k (the write follows it)
-        i, j = bisect.bisect_left(read, t), bisect.bisect_left(ready, t)
+    return _analyse(n, baud, cycles, host, rec)
+
+
+def _analyse(n: int, baud: int, cycles: int, host: dict[str, Any],
+             rec: dict[str, Any]) -> dict[str, Any]:
+    sent, got = host["sent"], host["got"]
+    read, ready, written, idle = rec["read"], rec["ready"], rec["written"], rec["idle"]
+    has = host["has"]
+    spans: dict[str, list[float]] = {k: [] for k in
+                                     ("host_work", "sim_wake", "sim_span", "host_wake",
+                                      "sim_excess", "cycle", "host_wake_to_bytes",
+                                      "host_decode", "sim_busy_at_request")}
+    ready_late: list[float] = []
+    overshoot: list[float] = []
+    for k in range(1, cycles):
+        t_write = sent[2 * k - 1]  # the SYNC_WRITE after reply k-1 (the read request follows)
+        i = bisect.bisect_left(read, t_write)
+        j = bisect.bisect_left(ready, sent[2 * k])
         m = bisect.bisect_right(written, got[k]) - 1  # the last write before the host had it
-        if i < len(read) and j < len(ready) and m >= 0 and written[m] >= t:
-            d_read.append(read[i] - t)
-            d_ready.append(ready[j] - read[i])
-            d_last.append(written[m] - t)
-            d_host.append(got[k] - written[m])
-    return {"servos": n, "baud": baud, "rate_hz": round(cycles / wall, 1),
-            "wire_us": round(wire_s * 1e6, 1), "cycles_matched": len(d_last),
-            "host_write_to_sim_read_us": _stats(d_read),
-            "sim_read_to_reply_ready_us": _stats(d_ready),
-            "host_write_to_last_byte_us": _stats(d_last),
-            "last_byte_to_host_us": _stats(d_host),
-            "host_cpu_us_per_cycle": round(host_cpu / cycles * 1e6, 1),
+        if i >= len(read) or j >= len(ready) or m < 0 or written[m] < sent[2 * k]:
+            continue
+        parts = (t_write - got[k - 1], read[i] - t_write, written[m] - read[i],
+                 got[k] - written[m])
+        for key, value in zip(("host_work", "sim_wake", "sim_span", "host_wake"), parts,
+                              strict=True):
+            spans[key].append(value)
+        spans["sim_excess"].append(parts[2] - host["ideal"])
+        spans["cycle"].append(got[k] - got[k - 1])
+        h = bisect.bisect_right(has, got[k]) - 1  # the port's last read of this reply
+        if h >= 0 and has[h] >= written[m]:
+            spans["host_wake_to_bytes"].append(has[h] - written[m])
+            spans["host_decode"].append(got[k] - has[h])
+        q = bisect.bisect_left(idle, t_write)  # the reader's first return to poll after it
+        if q < len(idle) and idle[q] < read[i]:
+            # still busy with the previous reply (pacing, physics) when the request came
+            spans["sim_busy_at_request"].append(idle[q] - t_write)
+        else:
+            spans["sim_busy_at_request"].append(0.0)
+        ready_late.append(ready[j] - rec["start"][j])
+        overshoot.append(written[m] - rec["end"][j])
+    ideal = host["ideal"]
+    return {"servos": n, "baud": baud, "rate_hz": round(cycles / host["wall"], 1),
+            "limit_hz": round(1 / ideal, 1), "fraction_of_limit": round(ideal * cycles
+                                                                         / host["wall"], 3),
+            "ideal_sim_span_us": round(ideal * 1e6, 1), "cycles_matched": len(spans["cycle"]),
+            "failed_reads": host["failures"],
+            "cycle_us": {k: _stats(v) for k, v in spans.items()},
+            "reply_ready_after_modelled_start_us": _stats(ready_late),
+            "last_byte_after_modelled_end_us": _stats(overshoot),
+            "host_cpu_us_per_cycle": round(host["cpu"] / cycles * 1e6, 1),
             # the child's whole CPU time over the cycles run (start-up included: an upper
             # bound on its share per cycle)
             "sim_cpu_us_per_cycle_max": round(rec["cpu_s"] / cycles * 1e6, 1)}
@@ -155,13 +242,23 @@ def main(argv: list[str] | None = None) -> int:
     ap = ArgumentParser(prog="trace_dynamixel_reply", description=__doc__.split("\n\n")[0])
     ap.add_argument("--servos", type=int, choices=(3, 16), default=3)
     ap.add_argument("--cycles", type=positive_int, default=2000)
+    ap.add_argument("--set", default="", metavar="MODULE.ATTR=VALUE,...",
+                    help="module constants to set in both processes first")
     args = ap.parse_args(argv)
+    from trace_settings import SettingError, apply
+
+    try:
+        apply(args.set)
+    except SettingError as exc:
+        ap.error(f"argument --set: {exc}")
     load0 = os.getloadavg()
-    out = trace(args.servos, args.cycles)
+    out = trace(args.servos, args.cycles, args.set)
+    out["settings"] = args.set
     out["load"] = [round(load0[0], 2), round(os.getloadavg()[0], 2)]
     print(json.dumps(out))
     return 0
 
 
 if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
     raise SystemExit(main())

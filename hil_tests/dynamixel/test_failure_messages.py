@@ -6,12 +6,13 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import replace
 
 import pytest
 
-from handctl.drivers.dynamixel import DynamixelTimeout, StatusError
+from handctl.drivers.dynamixel import DynamixelTimeout, ReplyCutError, StatusError
 from handctl.errors import DeviceTimeout, LimitError
 from protocols.dynamixel.control_table import ControlItem, ControlTable
 
@@ -116,3 +117,74 @@ def test_values_without_a_raw_form_are_refused_before_sending(dxl: DxlRig,
     with pytest.raises(LimitError):
         bus.sync_write_values("Goal Position", {servo_id: value})
     assert bus.stats.transactions == sent
+
+
+@pytest.mark.parametrize("how", ["read", "sync_read", "fast_sync_read", "group_reader"])
+def test_a_reply_cut_mid_packet_fails_early_with_a_typed_timeout(
+        make_dxl: Callable[..., DxlRig], hil_target: object, how: str) -> None:
+    """A reply whose bytes stop mid-packet (the simulator's ``truncate`` fault: servo 2's
+    status stops after its first half) fails after the inter-byte bound, a few character
+    times plus the allowance, instead of at the end of the reply window: a ReplyCutError,
+    still a DynamixelTimeout (retried like one), naming the servo and the bytes that came.
+
+    The window is made long (host latency 0.2 s) so that an early end is unmistakable on
+    a loaded machine; the bound asserted (half the window) is generous for that reason.
+    """
+    sim_only(hil_target)
+    target = make_dxl(ids=(1, 2, 3), faults="truncate=2", retries=0, wire_timing=True,
+                      host_latency_s=0.2)
+    bus = target.driver
+    bus.tables[2] = bus.table(1)  # same model; servo 2's PING is cut too
+    reader = bus.group_reader([1, 2, 3], ["Present Position"], fast=True)
+    t0 = time.monotonic()
+    with pytest.raises(ReplyCutError) as info:
+        if how == "read":
+            bus.read(2, "Present Position")
+        elif how == "group_reader":
+            reader.read()
+        else:
+            bus.sync_read([1, 2, 3], "Present Position", fast=how == "fast_sync_read")
+    elapsed = time.monotonic() - t0
+    err = info.value
+    assert isinstance(err, DynamixelTimeout) and isinstance(err, DeviceTimeout)
+    assert err.servo_id == 2 and err.received_bytes > 0
+    assert "cut off mid-packet" in str(err) and "servo 2" in str(err)
+    assert "bytes lost" in str(err) and "wrong ID" not in str(err)
+    assert err.gap_s == pytest.approx(4 * bus.port.byte_time_s + 0.003)
+    assert err.window_s > 0.2 and elapsed < err.window_s / 2
+    if how != "read":
+        assert list(err.partial) == [1]  # servo 1's status arrived whole
+    if how == "group_reader":
+        assert reader.ok.tolist() == [True, False, False]
+    assert bus.stats.cut_replies == 1
+    target.sim.servos[2].truncates = False
+    assert set(bus.sync_read([1, 2, 3], "Present Position")) == {1, 2, 3}
+
+
+def test_on_a_lossy_line_a_byte_lost_mid_packet_costs_the_bound_not_the_window(
+        make_dxl: Callable[..., DxlRig], hil_target: object) -> None:
+    """2 % of reply bytes dropped: the reads that lose a byte inside a packet end on the
+    inter-byte bound (ReplyCutError), each far sooner than the reply window (0.1 s here,
+    long on purpose so the difference stands out on a loaded machine); a read whose loss
+    leaves no packet under way (a header byte lost) still waits the window."""
+    sim_only(hil_target)
+    target = make_dxl(faults="drop=0.02,seed=5", retries=5, wire_timing=True,
+                      host_latency_s=0.1)
+    bus, servo_id = target.driver, target.ids[0]
+    bus.table(servo_id)
+    bus.retries = 0
+    cut: list[float] = []
+    for _ in range(150):
+        t0 = time.monotonic()
+        try:
+            bus.read(servo_id, "Present Position")
+        except ReplyCutError as exc:
+            cut.append(time.monotonic() - t0)
+            assert exc.window_s > 0.1
+        except DynamixelTimeout:
+            pass
+    assert len(cut) >= 5, "2 % dropped bytes must cut some replies mid-packet"
+    assert bus.stats.cut_replies == len(cut)
+    # the bound (about 3 ms) plus the grace after the wire-time end and the resync
+    # of the previous failure; a whole window would be 100 ms
+    assert sorted(cut)[len(cut) // 2] < 0.05

@@ -198,6 +198,12 @@ class Conversation:
                 return half
         return max(1, left)
 
+    @property
+    def mid_packet(self) -> bool:
+        """True while the parser holds the start of a packet whose rest has not come: a
+        reply under way (or cut short), as opposed to silence between packets."""
+        return self._parser.pending > 0
+
     def bytes_needed(self) -> int:
         """A lower bound of the bytes before :attr:`complete` can be true (error statuses
         are shorter than data replies): what to wait for once the optimistic wait is over."""

@@ -7,12 +7,12 @@ op             parameters -> result
 =============  ====================================================================
 ``servos``     -> ``{"servos": [{id, model, model_number, mode, torque, position,
                position_rad, velocity_rad_s, current_a, temperature_c,
-               hardware_error, muted, load_nm}, ...], "sim_time_s"}``
+               hardware_error, muted, truncates, load_nm}, ...], "sim_time_s"}``
 ``inject``     ``fault``: ``overload`` | ``overheat`` | ``voltage`` | ``encoder`` |
                ``shock`` (hardware error, latched until REBOOT) or ``mute`` |
-               ``unmute`` (with ``id``); ``corrupt`` | ``drop`` (with ``rate``, a
-               probability per reply byte, 0 stops it) or ``latency_ms`` (with
-               ``ms``) for the whole bus -> ``{"fault", "id"|"rate"|"ms"}``
+               ``unmute`` | ``truncate`` | ``untruncate`` (with ``id``); ``corrupt``
+               | ``drop`` (with ``rate``, a probability per reply byte, 0 stops it)
+               or ``latency_ms`` (with ``ms``) for the whole bus -> ``{"fault", "id"|"rate"|"ms"}``
 ``set_load``   ``id``, ``torque_nm`` (constant external torque on the output shaft,
                positive towards increasing Present Position; 0 removes it)
 ``supply``     ``id``, ``volts``: the servo's supply voltage (Input Voltage error
@@ -46,7 +46,7 @@ if TYPE_CHECKING:
 HARDWARE_FAULTS = {"overload": HW_OVERLOAD, "overheat": HW_OVERHEATING,
                    "voltage": HW_INPUT_VOLTAGE, "encoder": HW_MOTOR_ENCODER,
                    "shock": HW_ELECTRICAL_SHOCK}
-SERVO_FAULTS = ("mute", "unmute")
+SERVO_FAULTS = ("mute", "unmute", "truncate", "untruncate")
 BYTE_FAULTS = ("corrupt", "drop", "latency_ms")
 
 
@@ -66,6 +66,7 @@ def servo_truth(servo: SimulatedServo) -> dict[str, Any]:
         "temperature_c": servo.temperature_c,
         "hardware_error": servo.hardware_error,
         "muted": servo.muted,
+        "truncates": servo.truncates,
         "load_nm": servo.last_load_nm,
     }
 
@@ -94,7 +95,10 @@ def dynamixel_backdoor(bus: SimulatedDynamixelBus) -> Backdoor:
             return {"fault": fault, "id": servo.id, "hardware_error": servo.hardware_error}
         if fault in SERVO_FAULTS:
             servo = servo_of(request)
-            servo.muted = fault == "mute"
+            if fault in ("mute", "unmute"):
+                servo.muted = fault == "mute"
+            else:
+                servo.truncates = fault == "truncate"
             return {"fault": fault, "id": servo.id}
         faults = bus.endpoint.faults
         if fault in ("corrupt", "drop"):

@@ -71,6 +71,7 @@ INLINE_REPLIES = True
 FAULT_KEYS: dict[str, type] = {
     **BYTE_FAULT_KEYS,
     "mute": list,
+    "truncate": list,
     "overload": list,
     "overheat": list,
     "voltage": list,
@@ -145,6 +146,8 @@ class SimulatedDynamixelBus:
                 self._servo_for_fault(key, sid).inject_hardware_error(bits)
         for sid in parsed.get("mute", []):
             self._servo_for_fault("mute", sid).muted = True
+        for sid in parsed.get("truncate", []):
+            self._servo_for_fault("truncate", sid).truncates = True
         self._last_rx_end = 0.0
         self._reply_end = 0.0
         self._tx_windows: deque[tuple[float, float]] = deque()
@@ -329,13 +332,20 @@ class SimulatedDynamixelBus:
         parts: list[tuple[float, bytes]] = []
         for reply in replies:
             delay = reply.servo.return_delay_s
+            data, cut = reply.data, reply.cut
+            if reply.servo.truncates and not cut:
+                # Fault: the status stops mid-packet (a byte lost, a servo browning out);
+                # nothing after it reaches the line.
+                data, cut = data[:max(1, len(data) // 2)], True
             # The first reply waits the request's turnaround (and any fault latency);
             # each later one its own delay after the previous status.
             start = endpoint.reply_start(t, delay) if not parts else (t + delay if timed else t)
-            parts.append((start, reply.data))
-            t = start + len(reply.data) * byte_time if timed else start
+            parts.append((start, data))
+            t = start + len(data) * byte_time if timed else start
             if timed and self.model_collisions:
                 self._tx_windows.append((start, t))
+            if cut:
+                break
         self._reply_end = t
         # From the reader thread, with the line idle: pace the replies right here (no
         # hand-over to the writer thread; see PtySerialEndpoint.transmit_here). Modelled

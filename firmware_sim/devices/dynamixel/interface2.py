@@ -68,11 +68,13 @@ FACTORY_KEEP: dict[int, tuple[str, ...]] = {
 
 @dataclass(slots=True)
 class Reply:
-    """Bytes one servo puts on the line; ``after`` runs once they are queued."""
+    """Bytes one servo puts on the line; ``after`` runs once they are queued. ``cut``:
+    the bytes already stop mid-packet (a ``truncate`` fault) and nothing follows them."""
 
     servo: SimulatedServo
     data: bytes
     after: list[Callable[[], None]] = field(default_factory=list)
+    cut: bool = False
 
 
 def _status(servo: SimulatedServo, packet_id: int, error: int = 0, params: bytes = b"") -> bytes:
@@ -266,6 +268,9 @@ class Protocol2Interface:
                 data, error = bytes(length), exc.error
             out.append(servo.status_error(error))
             out.append(servo.id)
+            if servo.truncates:  # fault: the reply stops inside this servo's block
+                out += data[:length // 2]
+                return [Reply(first or servo, bytes(out), cut=True)]
             out += data
             crc = crc16(memoryview(out)[start:], crc)
             start = len(out)  # the next CRC also covers these two CRC bytes

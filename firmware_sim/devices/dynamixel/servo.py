@@ -70,6 +70,9 @@ class SimulatedServo(ServoTruth, ServoPhysics):
         self.on_topology_change: Callable[[], None] = lambda: None
         self._topology: tuple[int, int, int] | None = None
         self.muted = False
+        #: fault: this servo's statuses stop after their first half (the rest of the
+        #: transmission, later servos of a chain included, never reaches the line)
+        self.truncates = False
         self._supply_v = model.motor.nominal_voltage_v
         self.sim_time_s = 0.0
         self.boot_until_s = 0.0

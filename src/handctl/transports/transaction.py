@@ -12,15 +12,32 @@ knows from wire-time arithmetic when the reply should have ended (``due``).
 Until then the port sleeps in the kernel until the *whole* expected reply is
 there (one wake-up, not one per chunk); after ``due`` it waits for the least
 that could complete the conversation (an error status is shorter than a
-data reply), until the deadline.
+data reply), until the deadline -- or, with ``gap_s``, while a packet is under
+way (:attr:`Exchange.mid_packet`), only until ``gap_s`` after the last bytes
+came: a reply whose bytes stopped mid-packet (a byte lost on the line) then
+ends the wait after a few character times, not after the whole reply window.
 """
 
 from __future__ import annotations
 
+import enum
 import time
 from typing import Protocol
 
 from .serial_port import SerialPort
+
+
+class Ended(enum.Enum):
+    """How :func:`transact` ended; true only when the exchange completed."""
+
+    COMPLETE = "complete"
+    #: the deadline passed with the exchange incomplete
+    DEADLINE = "deadline"
+    #: a packet under way stopped: no byte for ``gap_s`` (before the deadline)
+    STALLED = "stalled"
+
+    def __bool__(self) -> bool:
+        return self is Ended.COMPLETE
 
 
 class Exchange(Protocol):
@@ -29,6 +46,11 @@ class Exchange(Protocol):
     @property
     def complete(self) -> bool:
         """Nothing more to wait for."""
+        ...
+
+    @property
+    def mid_packet(self) -> bool:
+        """Bytes of a packet have come and its rest has not (a reply under way)."""
         ...
 
     def bytes_expected(self) -> int:
@@ -57,6 +79,10 @@ class FixedReply:
     def complete(self) -> bool:
         return len(self._data) >= self.length
 
+    @property
+    def mid_packet(self) -> bool:
+        return 0 < len(self._data) < self.length
+
     def bytes_expected(self) -> int:
         return max(0, self.length - len(self._data))
 
@@ -72,25 +98,45 @@ class FixedReply:
 
 
 def transact(port: SerialPort, request: bytes | None, exchange: Exchange, *,
-             deadline: float, due: float | None = None) -> bool:
+             deadline: float, due: float | None = None, gap_s: float | None = None,
+             last_rx: float | None = None) -> Ended:
     """Write ``request`` (unless None) and read into ``exchange`` until it is complete.
 
     ``deadline`` and ``due`` are ``time.monotonic()`` instants: ``due`` is when
-    the reply should have arrived whole (None: not known). Returns True when
-    the exchange completed, False when the deadline passed first; what did
-    arrive has been handed to the exchange either way.
+    the reply should have arrived whole (None: not known). After ``due`` a
+    packet under way may pause at most ``gap_s`` seconds between reads that
+    bring bytes (None: no bound but the deadline); ``last_rx`` is when bytes
+    last came, if some were read before this call. Returns how it ended
+    (:class:`Ended`, true when complete); what did arrive has been handed to
+    the exchange either way.
     """
     if request is not None:
         port.write(request)
     view = port.rx_view
     while not exchange.complete:
-        if due is not None and time.monotonic() < due:
+        now = time.monotonic()
+        gapped = False
+        if due is not None and now < due:
             want, until = exchange.bytes_expected(), due
         else:
             want, until = exchange.bytes_needed(), deadline
+            if gap_s is not None and exchange.mid_packet:
+                # A packet is under way: its bytes come a character time apart (in bursts
+                # from a USB adapter); a longer silence means the rest was lost.
+                bound = (last_rx if last_rx is not None else now) + gap_s
+                if bound < deadline:
+                    until, gapped = bound, True
+            elif gap_s is not None:
+                # Nothing under way: look again after gap_s whether a (late) reply has
+                # begun (the port wakes only once ``want`` bytes are in, and a cut reply
+                # never brings them all).
+                until = min(deadline, now + gap_s)
         n = port.read_into(view, want, until)
         if n:
             exchange.receive_data(view[:n])
+            last_rx = time.monotonic()
+        elif gapped:
+            return Ended.STALLED
         elif until >= deadline:
-            return False
-    return True
+            return Ended.DEADLINE
+    return Ended.COMPLETE

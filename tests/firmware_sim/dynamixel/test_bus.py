@@ -65,6 +65,22 @@ def test_sync_read_chain_stops_at_silent_servo(make_bus):
     assert len(c.transact(sync_read(132, 4, [1, 2, 3]), count=3)) == 3
 
 
+def test_truncate_fault_cuts_a_reply_mid_packet_and_nothing_follows(make_bus):
+    bus, c = make_bus(ids=[1, 2, 3], faults="truncate=2")
+    whole = len(c.one(sync_read(132, 4, [1])).encode())  # servo 1 answers whole
+    replies = c.transact(sync_read(132, 4, [1, 2, 3]), count=3, timeout_s=0.2)
+    assert [r.id for r in replies] == [1]
+    assert len(c.raw) == whole + whole // 2  # half of servo 2's status, then nothing
+    assert c.parser.pending == whole // 2  # a packet under way that never ends
+    c.set_protocol(2)
+    assert c.transact(fast_sync_read(132, 4, [1, 2, 3]), count=1, timeout_s=0.2) == []
+    # header + servo 1's block (ERR ID data CRC) + servo 2's ERR ID and half its data
+    assert len(c.raw) == 8 + (4 + 4) + 2 + 2
+    bus.servos[2].truncates = False
+    c.set_protocol(2)
+    assert len(c.transact(sync_read(132, 4, [1, 2, 3]), count=3)) == 3
+
+
 def test_bulk_read_mixed_items(make_bus):
     _bus, c = make_bus(ids=[1, 2])
     replies = c.transact(bulk_read([(2, 0, 2), (1, 65, 1)]), count=2)

@@ -120,6 +120,13 @@ def test_backdoor_servos_inject_set_load_supply_step(make_bus):
     assert c.silent(ping(1))
     door.call("inject", fault="unmute", id=1)
     assert c.one(ping(1)).id == 1
+    # Truncate / untruncate: the status stops mid-packet.
+    door.call("inject", fault="truncate", id=1)
+    assert door.call("servos")["servos"][0]["truncates"] is True
+    assert c.transact(ping(1)) == [] and 0 < len(c.raw) < 14
+    door.call("inject", fault="untruncate", id=1)
+    c.parser.reset()
+    assert c.one(ping(1)).id == 1
     # A constant external torque drives a torque-off servo in +Present Position.
     start = bus.servos[1].read_item("Present Position")
     door.call("set_load", id=1, torque_nm=0.5)

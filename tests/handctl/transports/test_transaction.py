@@ -8,7 +8,7 @@ import pytest
 
 from firmware_sim.transports.pty_serial import PtySerialEndpoint
 from handctl.transports.serial_port import SerialPort
-from handctl.transports.transaction import FixedReply, transact
+from handctl.transports.transaction import Ended, FixedReply, transact
 
 
 class CountingReply(FixedReply):
@@ -63,6 +63,48 @@ def test_the_deadline_ends_it_with_what_arrived() -> None:
             assert not transact(port, b"?", exchange, deadline=t0 + 0.1)
             assert time.monotonic() - t0 >= 0.1
             assert exchange.data == b"abc"
+
+
+def test_a_reply_that_stops_mid_packet_ends_on_the_gap_bound_not_the_deadline() -> None:
+    """After ``due``, a packet under way that brings no byte for ``gap_s`` is cut: the wait
+    ends then (STALLED), long before the deadline, with what arrived handed over."""
+    with PtySerialEndpoint(baud=1_000_000, wire_timing=False) as ep:
+        _answering(ep, b"abc")
+        with SerialPort(ep.path, 1_000_000) as port:
+            t0 = time.monotonic()
+            exchange = FixedReply(5)
+            ended = transact(port, b"?", exchange, deadline=t0 + 2.0, due=t0 + 0.02,
+                             gap_s=0.01)
+            elapsed = time.monotonic() - t0
+            assert ended is Ended.STALLED and not ended
+            assert exchange.data == b"abc"
+            # due 20 ms + gap 10 ms, with a generous allowance for a loaded machine
+            assert 0.03 <= elapsed < 1.0
+
+
+def test_silence_is_not_a_cut_reply_it_waits_to_the_deadline() -> None:
+    """The gap bound only applies to a packet under way: no byte at all is the deadline's."""
+    with PtySerialEndpoint(baud=1_000_000, wire_timing=False) as ep:
+        ep.start(lambda chunk, t: None)
+        with SerialPort(ep.path, 1_000_000) as port:
+            t0 = time.monotonic()
+            ended = transact(port, b"?", FixedReply(5), deadline=t0 + 0.1, due=t0 + 0.01,
+                             gap_s=0.005)
+            assert ended is Ended.DEADLINE
+            assert time.monotonic() - t0 >= 0.1
+
+
+def test_a_late_reply_that_comes_whole_completes_despite_the_gap_bound() -> None:
+    """A reply that begins after ``due`` (a slow servo, a loaded host) still completes: the
+    bound is between bytes of a packet, not from ``due``."""
+    with PtySerialEndpoint(baud=1_000_000) as ep:
+        _answering(ep, b"0123456789", delay_s=0.03)
+        with SerialPort(ep.path, 1_000_000) as port:
+            t0 = time.monotonic()
+            exchange = FixedReply(10)
+            ended = transact(port, b"?", exchange, deadline=t0 + 2.0, due=t0 + 0.001,
+                             gap_s=0.005)
+            assert ended is Ended.COMPLETE and exchange.data == b"0123456789"
 
 
 def test_after_due_the_least_that_could_complete_is_awaited() -> None:

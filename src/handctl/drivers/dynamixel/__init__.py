@@ -18,6 +18,7 @@ from .errors import (
     DynamixelError,
     DynamixelTimeout,
     HardwareError,
+    ReplyCutError,
     StatusError,
     UnsupportedError,
 )
@@ -55,6 +56,7 @@ __all__ = [
     "HardwareError",
     "PingResult",
     "RecoveryReport",
+    "ReplyCutError",
     "ServoData",
     "StatusError",
     "UnsupportedError",

@@ -120,6 +120,7 @@ class BusBase:
         return_delay_s: float = 0.0005,
         retries: int = 2,
         status_return_level: int = 2,
+        gap_allowance_s: float | None = None,
     ) -> None:
         if protocol not in (1, 2):
             raise ValueError(f"Dynamixel protocol must be 1 or 2, got {protocol!r}")
@@ -135,7 +136,8 @@ class BusBase:
         # port reads it back with the reply, in the same wait.
         serial_port = SerialPort(port, baud, echo=False, direction=direction)
         self.link = Link(serial_port, self.conversation, host_latency_s=host_latency_s,
-                         return_delay_s=return_delay_s, retries=retries)
+                         return_delay_s=return_delay_s, retries=retries,
+                         gap_allowance_s=gap_allowance_s)
         self._alert_mask = alert_mask(protocol)
         self._failure_mask = failure_mask(protocol)
         self.tables: dict[int, ControlTable] = {}
@@ -160,6 +162,10 @@ class BusBase:
                                                        "timeout, s.")
     return_delay_s: _Forward[float] = _Forward("link", "Return Delay Time assumed for "
                                                        "timeouts, s (servo default 500 µs).")
+    gap_allowance_s: _Forward[float | None] = _Forward(
+        "link", "Allowance of the inter-byte bound beyond 4 character times, s (None: "
+                "min(host_latency_s, 3 ms)); a reply cut mid-packet fails that long after "
+                "its last byte (ReplyCutError).")
 
     def timeout_s(self, request_len: int, reply_lengths: Sequence[int]) -> float:
         """Time to wait for ``reply_lengths`` status packets after sending ``request_len`` bytes."""

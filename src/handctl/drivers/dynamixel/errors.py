@@ -7,6 +7,7 @@ lives in :mod:`protocols.dynamixel.status`.
 
 ==========================  ==============================================
 ``DynamixelTimeout``        ``DeviceTimeout``: no (complete) reply in time
+``ReplyCutError``           a ``DynamixelTimeout``: a reply stopped mid-packet
 ``CorruptPacketError``      ``CorruptDataError``: a reply failed its CRC
 ``StatusError``             ``DeviceStatusError``: the servo refused
 ``HardwareError``           ``HardwareFault(recoverable=True)``: shut down
@@ -70,6 +71,26 @@ class DynamixelTimeout(DynamixelError, DeviceTimeout):
             cause = (f"no reply to {what} within {waited_s * 1e3:.2f} ms on {port} (wrong ID, "
                      "baud rate or protocol, servo unpowered, or Status Return Level too low)")
         super().__init__(servo_id, cause, device=device)
+
+
+class ReplyCutError(DynamixelTimeout):
+    """A reply stopped mid-packet: after ``received_bytes`` bytes none came for longer
+    than the inter-byte bound ``gap_s`` (a few character times plus an allowance for
+    the adapter's bursts), so the wait ended early instead of at the reply window."""
+
+    def __init__(self, servo_id: int | None, what: str, waited_s: float, port: str,
+                 received_bytes: int, gap_s: float, window_s: float, *,
+                 device: str = DEVICE) -> None:
+        self.gap_s = gap_s
+        #: the whole reply window that was not waited out, s
+        self.window_s = window_s
+        super().__init__(servo_id, what, waited_s, port, received_bytes, device=device)
+        self.why = (f"reply to {what} cut off mid-packet on {port}: {received_bytes} bytes "
+                    f"arrived, then none for {gap_s * 1e3:.2f} ms (the inter-byte bound; "
+                    f"given up {waited_s * 1e3:.2f} ms after the request instead of at the "
+                    f"end of the {window_s * 1e3:.2f} ms reply window): bytes lost on the "
+                    "line (noise, a loose cable or connector, or an overrun in the adapter)")
+        self.args = (f"{self.unit or device}: {self.why}",)
 
 
 class CorruptPacketError(DynamixelError, CorruptDataError):

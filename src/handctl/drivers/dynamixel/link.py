@@ -25,13 +25,13 @@ from dataclasses import dataclass, field
 
 from handctl.errors import EchoError
 from handctl.transports.serial_port import SerialPort
-from handctl.transports.transaction import transact
+from handctl.transports.transaction import Ended, transact
 from protocols.dynamixel.conversation import Conversation, Outcome, Reply
 from protocols.dynamixel.requests import Request
 from protocols.dynamixel.status import alert_mask
 from protocols.dynamixel.stream import Discarded
 
-from .errors import CorruptPacketError, DynamixelError, DynamixelTimeout
+from .errors import CorruptPacketError, DynamixelError, DynamixelTimeout, ReplyCutError
 
 #: At least this long after the wire-time end of a reply the port keeps waiting for
 #: all of it at once; a reply still short then (an error status carries no data, a
@@ -42,6 +42,16 @@ from .errors import CorruptPacketError, DynamixelError, DynamixelTimeout
 REPLY_GRACE_S = 0.001
 #: Weight of the newest transaction in the mean lateness.
 LATENESS_WEIGHT = 0.1
+#: Inside a packet, bytes follow one another a character time apart: once a reply's
+#: wire-time end has passed, a packet under way that brings no byte for this many
+#: character times plus the gap allowance has lost its rest (a byte dropped on the
+#: line), and the wait ends then instead of at the reply window.
+GAP_CHARS = 4
+#: Default allowance on top of GAP_CHARS, s (never more than ``host_latency_s``): a USB
+#: adapter delivers in bursts up to its latency timer apart (FTDI: 1 ms when set as
+#: docs/dynamixel.md says; at its 16 ms default pass ``gap_allowance_s=0.02``), and the
+#: simulator paces a reply in bursts at most 1 ms apart from a thread of a shared machine.
+GAP_ALLOWANCE_S = 0.003
 
 
 @dataclass
@@ -50,6 +60,8 @@ class BusStats:
 
     transactions: int = 0
     timeouts: int = 0
+    #: timeouts that ended early on the inter-byte bound (a reply cut mid-packet)
+    cut_replies: int = 0
     corrupt: int = 0
     retries: int = 0
     #: replies that did not belong to the request they arrived after
@@ -66,9 +78,15 @@ class Link:
     """Transactions on one Dynamixel bus (the bus's I/O; :class:`DynamixelBus` uses it)."""
 
     def __init__(self, port: SerialPort, conversation: Conversation, *,
-                 host_latency_s: float, return_delay_s: float, retries: int) -> None:
+                 host_latency_s: float, return_delay_s: float, retries: int,
+                 gap_allowance_s: float | None = None) -> None:
         if host_latency_s < 0 or return_delay_s < 0 or retries < 0:
             raise ValueError("host_latency_s, return_delay_s and retries must be >= 0")
+        if gap_allowance_s is not None and not gap_allowance_s >= 0:
+            raise ValueError(f"gap_allowance_s must be >= 0, got {gap_allowance_s!r}")
+        #: allowance of the inter-byte bound beyond GAP_CHARS character times, s (None:
+        #: min(host_latency_s, GAP_ALLOWANCE_S)); see :attr:`gap_s`
+        self.gap_allowance_s = gap_allowance_s
         self.port = port
         self.conversation = conversation
         self.host_latency_s = host_latency_s
@@ -86,6 +104,20 @@ class Link:
         self._alert_mask = alert_mask(conversation.protocol)
         #: mean delay of complete replies after their wire-time end, s
         self.lateness_s = 0.0
+        self._last_rx: float | None = None  # when read_whole last got bytes
+        # After a reply cut mid-packet the line has already been seen quiet for the
+        # inter-byte bound: the resync then waits only that long for stray bytes.
+        self._quiet_s: float | None = None
+
+    @property
+    def gap_s(self) -> float:
+        """The inter-byte bound, s: how long a packet under way may bring no byte, once
+        its reply's wire-time end has passed, before it is taken as cut
+        (:class:`ReplyCutError`): GAP_CHARS character times plus the allowance."""
+        allowance = self.gap_allowance_s
+        if allowance is None:
+            allowance = min(self.host_latency_s, GAP_ALLOWANCE_S)
+        return GAP_CHARS * self.port.byte_time_s + allowance
 
     # ------------------------------------------------------------ timing
     def timeout_s(self, request_len: int, reply_lengths: list[int] | tuple[int, ...]) -> float:
@@ -165,17 +197,28 @@ class Link:
         port.write(data)
         view = port.rx_view
         got = 0
-        until = due
+        last_rx: float | None = None
+        gap = self.gap_s
         while got < reply_length:
+            now = time.monotonic()
+            if now < due:
+                until = due
+            elif not request.fast:
+                break  # late or short: the conversation explains what came
+            elif got:
+                # A fast reply has one length whatever its entries say (an error entry
+                # carries zeros): late is only late, so wait on for all of it -- while it
+                # is under way, only as long as its bytes keep coming.
+                until = min(deadline, (last_rx or now) + gap)
+            else:
+                until = min(deadline, now + gap)  # look again soon: has it begun?
             n = port.read_into(view[got:], reply_length - got, until)
             if n:
                 got += n
-            elif until == due and request.fast:
-                # A fast reply has one length whatever its entries say (an error entry
-                # carries zeros): late is only late, so wait on for all of it.
-                until = deadline
-            else:
-                break
+                last_rx = time.monotonic()
+            elif until >= deadline or (got and now >= due):
+                break  # the window is over, or the reply stopped mid-packet
+        self._last_rx = last_rx
         if got == reply_length:
             self.note_arrival()
         return got, due, deadline, waited
@@ -187,11 +230,12 @@ class Link:
         conv.start(request)  # already written
         if got:
             conv.receive_data(self.port.rx_view[:got])
-        transact(self.port, None, conv, deadline=deadline, due=due)
+        ended = transact(self.port, None, conv, deadline=deadline, due=due, gap_s=self.gap_s,
+                         last_rx=self._last_rx if got else None)
         outcome = conv.finish()
         self._account(outcome)
         if not outcome.complete:
-            raise self._failure(outcome, waited)
+            raise self._failure(outcome, waited, ended, deadline - waited)
         self.note_alerts(outcome.ordered())
         return outcome.ordered()
 
@@ -217,7 +261,8 @@ class Link:
             return
         port = self.port
         port.reset_input()
-        quiet_s = max(0.002, self.host_latency_s / 2)
+        quiet_s = self._quiet_s or max(0.002, self.host_latency_s / 2)
+        self._quiet_s = None
         while port.read_some(time.monotonic() + quiet_s):
             pass
         conv.reset()
@@ -233,12 +278,13 @@ class Link:
         self.stats.transactions += 1
         data = conv.start(request)
         due, deadline, waited = self._times(request, time.monotonic())
-        if transact(self.port, data, conv, deadline=deadline, due=due):
+        ended = transact(self.port, data, conv, deadline=deadline, due=due, gap_s=self.gap_s)
+        if ended:
             self.note_arrival()
         outcome = conv.finish()
         self._account(outcome)
         if not outcome.complete:
-            raise self._failure(outcome, waited)
+            raise self._failure(outcome, waited, ended, deadline - waited)
         replies = outcome.ordered()
         self.note_alerts(replies)
         return replies
@@ -250,8 +296,10 @@ class Link:
             stats.discarded_bytes += sum(len(d.data) for d in outcome.discarded)
             stats.last_discarded = outcome.discarded
 
-    def _failure(self, outcome: Outcome, waited: float) -> Exception:
-        """The error a failed transaction raises (its replies in ``.partial``)."""
+    def _failure(self, outcome: Outcome, waited: float, ended: Ended = Ended.DEADLINE,
+                 start: float = 0.0) -> Exception:
+        """The error a failed transaction raises (its replies in ``.partial``); ``ended``
+        says how the wait ended, ``start`` when the request went out (monotonic s)."""
         request = outcome.request
         what = request.what
         if outcome.echo_mismatch is not None:
@@ -271,13 +319,19 @@ class Link:
             err = CorruptPacketError(missing, f"corrupt reply to {what}: {corrupt.reason} "
                                               f"({corrupt.data[:24].hex(' ')})",
                                      device=self.device)
+        elif ended is Ended.STALLED:
+            self._quiet_s = self.gap_s
+            self.stats.timeouts += 1
+            self.stats.cut_replies += 1
+            err = ReplyCutError(missing, what, time.monotonic() - start, self.port.port_name,
+                                outcome.lost_bytes, self.gap_s, waited, device=self.device)
         else:
             self.stats.timeouts += 1
             err = DynamixelTimeout(missing, what, waited, self.port.port_name,
                                    outcome.lost_bytes, device=self.device)
-            after = outcome.missing[1:]
-            if after:
-                err.args = (f"{err.args[0]}; servos {after} after it did not answer either "
-                            "(sync/bulk replies stop at the first silent servo)",)
+        after = outcome.missing[1:]
+        if after and isinstance(err, DynamixelTimeout):
+            err.args = (f"{err.args[0]}; servos {after} after it did not answer either "
+                        "(sync/bulk replies stop at the first silent servo)",)
         err.partial = dict(outcome.replies)
         return err
