@@ -43,6 +43,10 @@ absolute numbers.
     / 1 Mbps cycle of (sdk) and the 16-servo cycle of (hand), handctl as the
     client; per variant the rate, host CPU, reply lateness and the simulator's
     CPU per cycle (/proc).
+(``--compare SETTINGS``) ``sim_compare``: the same side-by-side run of the simulator
+    as it is against one with module constants set (e.g.
+    ``firmware_sim.transports.pty_serial.IDLE_WORK_MIN_S=1.0``), to measure a change
+    under the same load.
 """
 
 from __future__ import annotations
@@ -370,32 +374,42 @@ def _variant_simulator(ids: str, baud: int, settings: str) -> Iterator[tuple[str
         sim.stop()
 
 
-def bench_replies(n: int, baud: int, items: list[str], fast: bool, cycles: int
-                  ) -> dict[str, Any]:
-    """(replies) inline vs writer-thread replies, alternating blocks (module docstring)."""
+def bench_variants(n: int, baud: int, items: list[str], fast: bool, cycles: int,
+                   variants: dict[str, str]) -> dict[str, Any]:
+    """Two simulator processes side by side, each with its module settings
+    (``HANDCTL_BENCH_SET``), handctl's cycle on each in alternating blocks (the same
+    load for both): rate, host CPU, reply lateness, simulator CPU per cycle."""
     first = 0 if n > 3 else 1
     ids = list(range(first, first + n))
     spec = f"{first}-{first + n - 1}"
-    flag = "firmware_sim.devices.dynamixel.bus.INLINE_REPLIES"
-    with _variant_simulator(spec, baud, f"{flag}=True") as (ep_a, pid_a), \
-            _variant_simulator(spec, baud, f"{flag}=False") as (ep_b, pid_b), \
+    (name_a, set_a), (name_b, set_b) = variants.items()
+    with _variant_simulator(spec, baud, set_a) as (ep_a, pid_a), \
+            _variant_simulator(spec, baud, set_b) as (ep_b, pid_b), \
             DynamixelBus(ep_a, baud, host_latency_s=0.05) as bus_a, \
             DynamixelBus(ep_b, baud, host_latency_s=0.05) as bus_b:
         loops: list[Loop] = []
-        for name, bus in (("inline", bus_a), ("writer", bus_b)):
+        for name, bus in ((name_a, bus_a), (name_b, bus_b)):
             _zero_return_delay(bus, ids)
             loop = HandctlLoop(bus, ids, items, fast)
             loop.name = name
             loops.append(loop)
-        cpu0 = {"inline": _cpu_s(pid_a), "writer": _cpu_s(pid_b)}
+        cpu0 = {name_a: _cpu_s(pid_a), name_b: _cpu_s(pid_b)}
         result = _blocks(loops, cycles)
-        cpu1 = {"inline": _cpu_s(pid_a), "writer": _cpu_s(pid_b)}
+        cpu1 = {name_a: _cpu_s(pid_a), name_b: _cpu_s(pid_b)}
     per_block = max(1, cycles // 4)
     for name, r in result.items():
         r["sim_cpu_us_per_cycle"] = round((cpu1[name] - cpu0[name]) / (4 * per_block) * 1e6, 1)
-    return {"servos": n, "baud": baud, **result,
-            "ratio_rate_inline_over_writer": round(result["inline"]["rate_hz"]
-                                                   / result["writer"]["rate_hz"], 3)}
+    return {"servos": n, "baud": baud, "settings": variants, **result,
+            f"ratio_rate_{name_a}_over_{name_b}": round(result[name_a]["rate_hz"]
+                                                        / result[name_b]["rate_hz"], 3)}
+
+
+def bench_replies(n: int, baud: int, items: list[str], fast: bool, cycles: int
+                  ) -> dict[str, Any]:
+    """(replies) inline vs writer-thread replies, alternating blocks (module docstring)."""
+    flag = "firmware_sim.devices.dynamixel.bus.INLINE_REPLIES"
+    return bench_variants(n, baud, items, fast, cycles,
+                          {"inline": f"{flag}=True", "writer": f"{flag}=False"})
 
 
 def bench_scan(cycles: int) -> float:
@@ -414,6 +428,9 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=2000)
     ap.add_argument("--only", default="a,b,c,sdk,hand,wait,scan,replies",
                     help="comma-separated sections to run (default all)")
+    ap.add_argument("--compare", metavar="MODULE.ATTR=VALUE[,...]", default=None,
+                    help="also compare the simulator as it is ('default') with one with "
+                         "these module settings ('variant'), side by side (sim_compare)")
     args = ap.parse_args()
     if args.cycles <= 0:
         ap.error(f"argument --cycles: must be a positive integer, got {args.cycles}")
@@ -441,6 +458,13 @@ def main() -> int:
             "3_at_1M": bench_replies(3, BAUD, ["Present Position"], False, args.cycles),
             "16_at_4M": bench_replies(16, 4_000_000, ["Present Current", "Present Velocity",
                                                       "Present Position"], True, args.cycles)}
+    if args.compare:
+        pair = {"default": "", "variant": args.compare}
+        result["sim_compare"] = {
+            "3_at_1M": bench_variants(3, BAUD, ["Present Position"], False, args.cycles, pair),
+            "16_at_4M": bench_variants(16, 4_000_000, ["Present Current", "Present Velocity",
+                                                       "Present Position"], True, args.cycles,
+                                       pair)}
     if "scan" in only:
         result["scan_16_at_4M_s"] = round(bench_scan(args.cycles), 3)
     result["command"] = " ".join([os.path.basename(sys.executable), *sys.argv])

@@ -12,7 +12,10 @@ models the wire itself (reference/architecture.md §2.3):
   instruction complete only then);
 * bytes sent by the device are released as they cross the modelled wire (one
   character time each), never earlier, in bursts at most 1 ms apart
-  (:data:`PACE_CHUNK_S`), the last byte of a transmission exactly on time;
+  (:data:`PACE_CHUNK_S`), the last byte of a transmission exactly on time; a
+  part of a transmission that takes at most that long (a status packet) is
+  released whole once its last byte has crossed, so a late wake-up of the
+  pacing thread never splits a packet;
   a transmission starts no earlier than the time the device asks for (e.g. end
   of request + Return Delay Time) and may be a chain of parts, each with its own
   start instant (:meth:`PtySerialEndpoint.send_chain`);
@@ -93,6 +96,11 @@ class PtySerialEndpoint:
         self._busy = False
         self._closed = False
         self._on_receive: ReceiveCallback | None = None
+        #: idle work of the device: called by the reader when nothing has arrived by
+        #: the instant it last returned (and after every chunk), it does what is due
+        #: and returns the next instant (``time.monotonic()`` s) it wants to be
+        #: called, or None (see :attr:`on_idle`)
+        self.on_idle: Callable[[], float | None] | None = None
         self._reader: threading.Thread | None = None
         self._writer: threading.Thread | None = None
         #: False while the line beyond the port is cut (a cable pulled between the host's
@@ -199,7 +207,8 @@ class PtySerialEndpoint:
             self._queued += sum(len(d) for _, d in kept)
             self._lock.notify_all()
 
-    def transmit_here(self, parts: Sequence[tuple[float, bytes]]) -> bool:
+    def transmit_here(self, parts: Sequence[tuple[float, bytes]],
+                      idle: Callable[[], None] | None = None) -> bool:
         """Send a transmission like :meth:`send_chain`, but paced in the calling thread,
         returning once its last byte is written; False (nothing done) if the line is
         not idle (a transmission queued or under way, or echo on): then use
@@ -212,6 +221,12 @@ class PtySerialEndpoint:
         it sends; on a half-duplex line the host does not send then either (where
         it might, as with modelled collisions, the device keeps using
         :meth:`send_chain`).
+
+        ``idle`` (if given, and only when this returns True) is run once in this
+        thread: while the transmission waits for its bytes' wire time if at least
+        :data:`IDLE_WORK_MIN_S` of waiting is ahead, else after its last byte. A device
+        does there what it would otherwise do after the reply (its physics up to the
+        reply's end), so it is listening again when the host's next request comes.
         """
         with self._lock:
             if self._busy or self._queue or self.echo or self._closed:
@@ -225,11 +240,13 @@ class PtySerialEndpoint:
                     if data:
                         kept.append((at, data))
                 if kept:
-                    self._transmit(tuple(kept))
+                    idle = self._transmit(tuple(kept), idle)
         finally:
             with self._lock:
                 self._busy = False
                 self._lock.notify_all()
+        if idle is not None:
+            idle()
         return True
 
     def _write_loop(self) -> None:
@@ -249,12 +266,14 @@ class PtySerialEndpoint:
                 with self._lock:
                     self._busy = False
 
-    def _transmit(self, parts: tuple[tuple[float, bytes], ...]) -> None:
+    def _transmit(self, parts: tuple[tuple[float, bytes], ...],
+                  idle: Callable[[], None] | None = None) -> Callable[[], None] | None:
+        """Pace ``parts`` onto the pty; returns ``idle`` if it was not run on the way."""
         if not self.wire_timing:
             for at, data in parts:
                 sleep_until(at)
                 self._write_master(data)
-            return
+            return idle
         # Half-duplex wire: a transmission waits for the line to be free. The whole
         # schedule is known up front: part k starts at max(its instant, end of k-1).
         byte_time = self.byte_time_s
@@ -266,32 +285,53 @@ class PtySerialEndpoint:
             t += len(data) * byte_time
         chain_end = t
         k = sent = 0  # part being sent, bytes of it already written
+        started = False  # a byte of this transmission has been written
         while k < len(schedule):
             now = time.monotonic()
             due = bytearray()
             while k < len(schedule):  # everything whose last bit has passed, all parts
                 start, data = schedule[k]
-                upto = min(len(data), int((now - start) / byte_time)) if now > start else 0
+                size = len(data)
+                if now <= start:
+                    upto = 0
+                elif size * byte_time <= PACE_CHUNK_S:
+                    # A short part (a status packet) goes out whole once its last bit has
+                    # passed: a late wake-up of this thread then never splits a packet
+                    # (a host would take the pause for bytes lost on the line).
+                    upto = size if now >= start + size * byte_time else 0
+                else:
+                    upto = min(size, int((now - start) / byte_time))
                 if upto > sent:
                     due += data[sent:upto]
                     sent = upto
-                if sent < len(data):
+                if sent < size:
                     break
                 k, sent = k + 1, 0
             if due:
                 self._write_master(bytes(due))
+                started = True
             if k == len(schedule):
                 break
-            start, _ = schedule[k]
+            start, data = schedule[k]
+            if idle is not None and not started \
+                    and chain_end - time.monotonic() >= IDLE_WORK_MIN_S:
+                # In time that would be spent asleep, before the first byte (never inside
+                # a packet); the schedule stays absolute.
+                idle()
+                idle = None
+                continue
             # Wake at most every PACE_CHUNK_S (fewer, larger writes, as a USB adapter
             # delivers in bursts), and exactly at the end of the transmission, which
             # is what a reader waits for.
-            wake = min(chain_end, max(start + (sent + 1) * byte_time, now + PACE_CHUNK_S))
+            size = len(data)
+            step = size if size * byte_time <= PACE_CHUNK_S else sent + 1
+            wake = min(chain_end, max(start + step * byte_time, now + PACE_CHUNK_S))
             if wake == chain_end:
                 arrive_at(chain_end)
             else:
                 sleep_until(wake)
         self._line_free = chain_end
+        return idle
 
     @property
     def queued_bytes(self) -> int:
@@ -342,10 +382,18 @@ class PtySerialEndpoint:
         poller = select.poll()
         poller.register(self._master, select.POLLIN)
         poller.register(self._wake_r, select.POLLIN)
+        idle_at: float | None = None
         while not self._closed:
+            timeout_ms = 500.0
+            if idle_at is not None:
+                timeout_ms = min(timeout_ms, max(0.0, (idle_at - time.monotonic()) * 1e3))
             try:
-                events = poller.poll(500)
+                events = poller.poll(timeout_ms)
             except InterruptedError:
+                continue
+            if not events:
+                on_idle = self.on_idle
+                idle_at = on_idle() if on_idle is not None and idle_at is not None else None
                 continue
             for fd, _ in events:
                 if fd == self._wake_r:
@@ -366,6 +414,9 @@ class PtySerialEndpoint:
             if not chunk:
                 continue
             self._handle_chunk(chunk)
+            on_idle = self.on_idle
+            if on_idle is not None:
+                idle_at = on_idle()
 
     def _handle_chunk(self, chunk: bytes) -> None:
         now = time.monotonic()
@@ -394,6 +445,11 @@ class PtySerialEndpoint:
 
 #: How long a write waits for a client that does not read before bytes are lost, s.
 WRITE_STALL_S = 1.0
+
+#: Idle work handed to :meth:`PtySerialEndpoint.transmit_here` runs while the bytes wait
+#: for their wire time only if at least this much of the transmission is ahead, s (the
+#: device's physics catch-up takes 50-200 µs in Python); otherwise after the last byte.
+IDLE_WORK_MIN_S = 0.0003
 
 #: Shortest interval between two paced writes of one transmission, s: bytes come in
 #: bursts (as a USB adapter's latency timer also makes them), never early, and one

@@ -13,6 +13,7 @@ from dataclasses import replace
 import pytest
 
 from handctl.drivers.dynamixel import DynamixelTimeout, ReplyCutError, StatusError
+from handctl.drivers.dynamixel.link import GAP_ALLOWANCE_S, GAP_CHARS
 from handctl.errors import DeviceTimeout, LimitError
 from protocols.dynamixel.control_table import ControlItem, ControlTable
 
@@ -150,7 +151,7 @@ def test_a_reply_cut_mid_packet_fails_early_with_a_typed_timeout(
     assert err.servo_id == 2 and err.received_bytes > 0
     assert "cut off mid-packet" in str(err) and "servo 2" in str(err)
     assert "bytes lost" in str(err) and "wrong ID" not in str(err)
-    assert err.gap_s == pytest.approx(4 * bus.port.byte_time_s + 0.003)
+    assert err.gap_s == pytest.approx(GAP_CHARS * bus.port.byte_time_s + GAP_ALLOWANCE_S)
     assert err.window_s > 0.2 and elapsed < err.window_s / 2
     if how != "read":
         assert list(err.partial) == [1]  # servo 1's status arrived whole
@@ -185,6 +186,6 @@ def test_on_a_lossy_line_a_byte_lost_mid_packet_costs_the_bound_not_the_window(
             pass
     assert len(cut) >= 5, "2 % dropped bytes must cut some replies mid-packet"
     assert bus.stats.cut_replies == len(cut)
-    # the bound (about 3 ms) plus the grace after the wire-time end and the resync
+    # the bound (about 5 ms) plus the grace after the wire-time end and the resync
     # of the previous failure; a whole window would be 100 ms
     assert sorted(cut)[len(cut) // 2] < 0.05

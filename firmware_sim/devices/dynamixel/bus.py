@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Protocol
@@ -57,6 +58,7 @@ from .firmware import DynamixelFirmware
 from .interface2 import Reply
 from .lockstep import LockStep
 from .models import model_number, servo_model
+from .physics import TICK_S
 from .servo import HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_OVERLOAD, SimulatedServo
 
 log = logging.getLogger(__name__)
@@ -67,6 +69,13 @@ WORLD_SYNC_S = 0.01
 #: Replies are paced by the reader thread that received the request whenever the line
 #: is idle (False: always by the pty's writer thread; kept for comparison benchmarks).
 INLINE_REPLIES = True
+
+#: While a host has sent something within this long, the physics ticks in the reader's
+#: idle time, just after each 1 ms tick boundary (:meth:`SimulatedDynamixelBus._idle`),
+#: not when the next request arrives and waits for it (16 servos: ~150 µs a tick), s.
+IDLE_TICKS_WHILE_ACTIVE_S = 0.05
+#: How long after a tick boundary the idle tick runs, s (the wake-up is late anyway).
+IDLE_TICK_SLACK_S = 0.00002
 
 FAULT_KEYS: dict[str, type] = {
     **BYTE_FAULT_KEYS,
@@ -165,6 +174,8 @@ class SimulatedDynamixelBus:
         on_advance = getattr(clock, "on_advance", None)
         if not clock.realtime and callable(on_advance):
             on_advance(self._on_clock)
+        if clock.realtime and wire_timing:
+            self.endpoint.on_idle = self._idle
         self.endpoint.start(self._on_receive)
 
     def _servo_for_fault(self, key: str, sid: int) -> SimulatedServo:
@@ -283,6 +294,24 @@ class SimulatedDynamixelBus:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _idle(self) -> float | None:
+        """The reader's idle work (PtySerialEndpoint.on_idle): while a host is talking,
+        run the physics ticks that are due and bring the polled Present* items up to
+        date now, so that the next request is answered without that work. Causal: a
+        host byte not read yet has not arrived in the model (the reader timestamps
+        arrival), so a tick whose boundary has passed cannot depend on it. Returns
+        the next tick boundary (monotonic s), or None when the host is quiet."""
+        if self._closed or self._stepper.world is not None \
+                or time.monotonic() - self._last_rx_end > IDLE_TICKS_WHILE_ACTIVE_S:
+            return None
+        with self._lock:
+            self._advance()
+            for servo in self.firmware.all:
+                servo.prepare_present()
+            ahead = max(0.0, self._sim_now - (self.clock.now() + self._offset_s))
+            carry = self._stepper.carry_s
+        return time.monotonic() + ahead + (TICK_S - carry) + IDLE_TICK_SLACK_S
+
     # ------------------------------------------------------------ receiving
     def _on_receive(self, chunk: bytes, t_done: float) -> None:
         try:
@@ -347,21 +376,30 @@ class SimulatedDynamixelBus:
             if cut:
                 break
         self._reply_end = t
+
+        def catch_up() -> None:
+            # Half duplex: nothing reaches the servos before these replies have crossed
+            # the wire, so the physics can run up to that instant now, while the bytes
+            # wait for their wire time, instead of when the next request arrives (where
+            # it would delay the answer); so can the Present* items a host keeps polling.
+            if timed and self.clock.realtime:
+                self._advance(until=t)
+                for servo in self.firmware.all:
+                    servo.prepare_present()
+
         # From the reader thread, with the line idle: pace the replies right here (no
-        # hand-over to the writer thread; see PtySerialEndpoint.transmit_here). Modelled
-        # collisions need the reader free to hear the host while a reply is out.
-        if not (INLINE_REPLIES and not self.model_collisions
-                and endpoint.transmit_here(parts)):
+        # hand-over to the writer thread; see PtySerialEndpoint.transmit_here), the
+        # catch-up in the wait. Modelled collisions need the reader free to hear the
+        # host while a reply is out.
+        inline = (INLINE_REPLIES and not self.model_collisions
+                  and endpoint.transmit_here(parts, catch_up))
+        if not inline:
             endpoint.send_chain(parts)
         for reply in replies:
             for action in reply.after:
                 action()
-        if timed and self.clock.realtime:
-            # Half duplex: nothing reaches the servos before these replies have crossed
-            # the wire, so the physics can run up to that instant now, while the writer
-            # paces the bytes, instead of when the next request arrives (where it would
-            # delay the answer).
-            self._advance(until=t)
+        if not inline:
+            catch_up()
 
 
 __all__ = ["FAULT_KEYS", "ServoWorld", "SimulatedDynamixelBus", "parse_faults"]

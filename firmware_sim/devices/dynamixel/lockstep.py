@@ -43,6 +43,11 @@ class LockStep:
         self._carry_s = 0.0
         self.ticks = 0  # lock-step ticks run (diagnostics)
 
+    @property
+    def carry_s(self) -> float:
+        """Simulated time since the last whole tick (no world attached), s."""
+        return self._carry_s
+
     def attach(self, world: ServoWorld, bound: Mapping[int, SimulatedServo]) -> None:
         """Couple ``world`` to the servos in ``bound`` (key: the ID the world uses)."""
         # All servos have seen the same whole ticks; the sub-tick remainder is kept here.

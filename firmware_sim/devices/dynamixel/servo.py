@@ -81,6 +81,7 @@ class SimulatedServo(ServoTruth, ServoPhysics):
         self._carry_s = 0.0
         self._settled = False
         self._present_dirty = True
+        self._polled = False  # Present* read since they were last brought up to date
         self._overload_s = 0.0
         self._registered: tuple[int, bytes] | None = None
         self._backup: dict[str, int] | None = None
@@ -231,7 +232,17 @@ class SimulatedServo(ServoTruth, ServoPhysics):
         if (address < self._present_hi and address + length > self._present_lo) \
                 or self.memory.touches_indirect(address, length):
             self._refresh_present()
+            self._polled = True
         return self.memory.read(address, length)
+
+    def prepare_present(self) -> None:
+        """Bring the Present* items up to the physics now, if the host has been reading
+        them: the bus calls it in idle time (while a reply is on the modelled wire), so
+        the next read finds them current instead of computing them before it can answer.
+        The values are those a read would compute at this simulated instant."""
+        if self._polled and self._present_dirty:
+            self._refresh_present()
+            self._polled = False
 
     def check_write(self, address: int, data: bytes) -> list[tuple[Item, int]]:
         """Validate a host write; raises :class:`WriteRefused`."""

@@ -164,7 +164,7 @@ class BusBase:
                                                        "timeouts, s (servo default 500 µs).")
     gap_allowance_s: _Forward[float | None] = _Forward(
         "link", "Allowance of the inter-byte bound beyond 4 character times, s (None: "
-                "min(host_latency_s, 3 ms)); a reply cut mid-packet fails that long after "
+                "min(host_latency_s, 5 ms)); a reply cut mid-packet fails that long after "
                 "its last byte (ReplyCutError).")
 
     def timeout_s(self, request_len: int, reply_lengths: Sequence[int]) -> float:

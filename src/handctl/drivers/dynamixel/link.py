@@ -50,8 +50,9 @@ GAP_CHARS = 4
 #: Default allowance on top of GAP_CHARS, s (never more than ``host_latency_s``): a USB
 #: adapter delivers in bursts up to its latency timer apart (FTDI: 1 ms when set as
 #: docs/dynamixel.md says; at its 16 ms default pass ``gap_allowance_s=0.02``), and the
-#: simulator paces a reply in bursts at most 1 ms apart from a thread of a shared machine.
-GAP_ALLOWANCE_S = 0.003
+#: simulator paces a long reply in bursts at most 1 ms apart from a thread of a shared,
+#: loaded machine (3 ms was seen exceeded at a load of 5 on 2 cores).
+GAP_ALLOWANCE_S = 0.005
 
 
 @dataclass
