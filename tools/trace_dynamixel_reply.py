@@ -25,6 +25,11 @@ next) into four consecutive spans that add up to it (p50 / mean / p90, µs):
   ``sim_excess`` what the simulator added to it;
 * ``host_wake``: -> the host has the whole reply (its wake-up and read).
 
+``pty_delivery_us`` is the floor a pty puts under ``sim_wake`` and ``host_wake``: a
+write to a raw pty master until a process sleeping in ``select`` on the slave has
+the bytes (the kernel hands pty input to the reader through a worker thread), and
+the same with a reader that polls without sleeping (``spinning``).
+
 Besides: ``reply_ready_after_modelled_start`` (the reply built after the instant
 it should have started on the wire: the simulator's processing on the critical
 path when positive), ``last_byte_after_modelled_end`` (the pacing's
@@ -74,8 +79,8 @@ def _handle(self, chunk):
     rec["idle"].append(time.monotonic())
 def _chain(self, parts):
     _note(self, parts); chain(self, parts)
-def _here(self, parts):
-    _note(self, parts); return here(self, parts)
+def _here(self, parts, idle=None):
+    _note(self, parts); return here(self, parts, idle)
 def _write(self, data):
     write(self, data); rec["written"].append(time.monotonic())
 E._handle_chunk, E.send_chain, E.transmit_here, E._write_master = _handle, _chain, _here, _write
@@ -236,6 +241,45 @@ def _analyse(n: int, baud: int, cycles: int, host: dict[str, Any],
             "sim_cpu_us_per_cycle_max": round(rec["cpu_s"] / cycles * 1e6, 1)}
 
 
+def pty_delivery(samples: int = 1000, spin: bool = False) -> dict[str, float] | None:
+    """Write to a raw pty master -> a child process has the bytes from the slave, s."""
+    import select
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the reader: stamp each arrival, report it through the pipe
+        try:
+            os.set_blocking(slave, False)
+            for _ in range(samples):
+                while True:
+                    if not spin:
+                        select.select([slave], [], [])
+                    try:
+                        os.read(slave, 64)
+                        break
+                    except BlockingIOError:
+                        continue
+                os.write(w, repr(time.monotonic()).encode().ljust(24))
+        finally:
+            os._exit(0)
+    delays = []
+    try:
+        for _ in range(samples):
+            time.sleep(0.0005)
+            t = time.monotonic()
+            os.write(master, b"\xff" * 8)
+            delays.append(float(os.read(r, 24)) - t)
+    finally:
+        os.waitpid(pid, 0)
+        for fd in (master, slave, r, w):
+            os.close(fd)
+    return _stats(delays)
+
+
 def main(argv: list[str] | None = None) -> int:
     from handctl.cli_support import ArgumentParser, positive_int
 
@@ -253,6 +297,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"argument --set: {exc}")
     load0 = os.getloadavg()
     out = trace(args.servos, args.cycles, args.set)
+    out["pty_delivery_us"] = {"select": pty_delivery(), "spinning": pty_delivery(spin=True)}
     out["settings"] = args.set
     out["load"] = [round(load0[0], 2), round(os.getloadavg()[0], 2)]
     print(json.dumps(out))

@@ -45,7 +45,13 @@ import tty
 from collections.abc import Callable, Sequence
 
 from firmware_sim.faults import ByteFaults
-from firmware_sim.transports.pacing import arrive_at, sleep_until, tighten_timer_slack
+from firmware_sim.transports.pacing import (
+    IDLE_WORK_MIN_S,
+    PACE_CHUNK_S,
+    pace,
+    sleep_until,
+    tighten_timer_slack,
+)
 from firmware_sim.transports.uart import garble, termios_baud
 
 log = logging.getLogger(__name__)
@@ -274,63 +280,8 @@ class PtySerialEndpoint:
                 sleep_until(at)
                 self._write_master(data)
             return idle
-        # Half-duplex wire: a transmission waits for the line to be free. The whole
-        # schedule is known up front: part k starts at max(its instant, end of k-1).
-        byte_time = self.byte_time_s
-        schedule = []
-        t = self._line_free
-        for at, data in parts:
-            t = max(at, t)
-            schedule.append((t, data))
-            t += len(data) * byte_time
-        chain_end = t
-        k = sent = 0  # part being sent, bytes of it already written
-        started = False  # a byte of this transmission has been written
-        while k < len(schedule):
-            now = time.monotonic()
-            due = bytearray()
-            while k < len(schedule):  # everything whose last bit has passed, all parts
-                start, data = schedule[k]
-                size = len(data)
-                if now <= start:
-                    upto = 0
-                elif size * byte_time <= PACE_CHUNK_S:
-                    # A short part (a status packet) goes out whole once its last bit has
-                    # passed: a late wake-up of this thread then never splits a packet
-                    # (a host would take the pause for bytes lost on the line).
-                    upto = size if now >= start + size * byte_time else 0
-                else:
-                    upto = min(size, int((now - start) / byte_time))
-                if upto > sent:
-                    due += data[sent:upto]
-                    sent = upto
-                if sent < size:
-                    break
-                k, sent = k + 1, 0
-            if due:
-                self._write_master(bytes(due))
-                started = True
-            if k == len(schedule):
-                break
-            start, data = schedule[k]
-            if idle is not None and not started \
-                    and chain_end - time.monotonic() >= IDLE_WORK_MIN_S:
-                # In time that would be spent asleep, before the first byte (never inside
-                # a packet); the schedule stays absolute.
-                idle()
-                idle = None
-                continue
-            # Wake at most every PACE_CHUNK_S (fewer, larger writes, as a USB adapter
-            # delivers in bursts), and exactly at the end of the transmission, which
-            # is what a reader waits for.
-            size = len(data)
-            step = size if size * byte_time <= PACE_CHUNK_S else sent + 1
-            wake = min(chain_end, max(start + step * byte_time, now + PACE_CHUNK_S))
-            if wake == chain_end:
-                arrive_at(chain_end)
-            else:
-                sleep_until(wake)
-        self._line_free = chain_end
+        self._line_free, idle = pace(parts, self._line_free, self.byte_time_s,
+                                     self._write_master, idle)
         return idle
 
     @property
@@ -446,12 +397,4 @@ class PtySerialEndpoint:
 #: How long a write waits for a client that does not read before bytes are lost, s.
 WRITE_STALL_S = 1.0
 
-#: Idle work handed to :meth:`PtySerialEndpoint.transmit_here` runs while the bytes wait
-#: for their wire time only if at least this much of the transmission is ahead, s (the
-#: device's physics catch-up takes 50-200 µs in Python); otherwise after the last byte.
-IDLE_WORK_MIN_S = 0.0003
-
-#: Shortest interval between two paced writes of one transmission, s: bytes come in
-#: bursts (as a USB adapter's latency timer also makes them), never early, and one
-#: wake-up per ms of reply keeps long reply chains cheap.
-PACE_CHUNK_S = 0.001
+__all__ = ["IDLE_WORK_MIN_S", "PACE_CHUNK_S", "WRITE_STALL_S", "PtySerialEndpoint"]

@@ -27,8 +27,13 @@ wire timing, echo, byte faults) and the schedule of replies on the wire.
   instant (:meth:`PtySerialEndpoint.send_chain`), so 16 replies cost one paced
   write pass, not 16 sleeps. ``wire_timing=False`` drops all modelled delays.
   In real time the physics then runs ahead to the end of the replies on the
-  modelled wire (no request can reach the servos before it), so the next
-  request finds it up to date and is answered without a catch-up.
+  modelled wire (no request can reach the servos before it) while the reply
+  waits for its wire time, and, while a host is talking, each 1 ms tick runs
+  just after its boundary in the reader's idle time, with the polled Present*
+  items brought up to date (:meth:`SimulatedDynamixelBus._idle`), so the next
+  request is answered without waiting for that work.
+* **Faults that cut a reply** (``truncate=ID``): that servo's status stops
+  after its first half and nothing follows it on the line.
 * **Half-duplex collisions** (fault key ``collisions``, wire timing on): host
   bytes sent while a servo's reply occupies the modelled wire are lost to the
   servos (counted in ``collisions``).
