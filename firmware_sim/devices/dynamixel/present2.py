@@ -60,6 +60,15 @@ class PresentValues2:
             address += item.size
         return struct.Struct(fmt)
 
+    def _reads_clock_items(self, address: int, length: int) -> bool:
+        # At rest only Realtime Tick and Present Temperature move (see _refresh_present);
+        # a read of neither (current, velocity, position: a control loop's) needs no
+        # refresh while nothing is dirty.
+        end = address + length
+        tick = self._tick_address
+        return (address < tick + 2 and end > tick) or address <= self._temperature_address < end \
+            or self.memory.touches_indirect(address, length)
+
     def _refresh_present(self) -> None:
         mem = self.memory
         motor = self.motor

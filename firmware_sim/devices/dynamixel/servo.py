@@ -231,9 +231,17 @@ class SimulatedServo(ServoTruth, ServoPhysics):
         """READ as the firmware serves it; raises WriteRefused(Access Error)."""
         if (address < self._present_hi and address + length > self._present_lo) \
                 or self.memory.touches_indirect(address, length):
-            self._refresh_present()
+            if self._present_dirty or self._reads_clock_items(address, length):
+                self._refresh_present()
             self._polled = True
         return self.memory.read(address, length)
+
+    def _reads_clock_items(self, address: int, length: int) -> bool:
+        """True if a read of ``length`` bytes at ``address`` covers an item that moves
+        with time alone (without a physics tick: Realtime Tick, the temperature), so
+        that Present* must be refreshed even when nothing else changed. Conservative
+        here; the X / MX(2.0) firmware narrows it."""
+        return True
 
     def prepare_present(self) -> None:
         """Bring the Present* items up to the physics now, if the host has been reading
