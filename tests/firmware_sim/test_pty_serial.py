@@ -182,3 +182,52 @@ def test_transmit_here_declines_with_echo_so_the_echo_comes_first() -> None:
             port.write(b"abc")
             assert port.read(7) == b"abcRabc"
     assert declined
+
+
+def test_a_short_part_is_released_whole_and_never_before_its_last_byte() -> None:
+    """A part of at most PACE_CHUNK_S of wire time (a status packet) is written in one
+    piece once its last byte has crossed: a late pacing wake-up never splits a packet
+    (a host bounding the gap between bytes would take the pause for a lost byte)."""
+    baud = 57600  # 5 bytes = 0.87 ms on the wire, under PACE_CHUNK_S
+    byte_s = 10 / baud
+    with PtySerialEndpoint(baud=baud) as ep:
+        ep.start(lambda chunk, t: None)
+        with serial.Serial(ep.path, baud, timeout=0.01) as port:
+            for _ in range(5):
+                # handed over late, in the middle of the first packet's wire time (as
+                # a loaded simulator does): its first bytes are due already
+                t0 = time.monotonic() - 2.5 * byte_s
+                ep.send_chain([(t0, b"abcde"), (t0, b"fghij")])
+                got = _arrivals(port, 10, timeout_s=2.0)
+                assert b"".join(c for _, c in got) == b"abcdefghij"
+                # every byte of a packet comes no earlier than the packet's last byte
+                # crossed the wire (byte-wise pacing would release "a" after 1 byte time)
+                seen = 0
+                for instant, chunk in got:
+                    first_part = seen // 5
+                    seen += len(chunk)
+                    assert instant >= t0 + 5 * (first_part + 1) * byte_s
+
+
+def test_idle_work_runs_in_the_wait_before_the_first_byte() -> None:
+    """transmit_here's idle work runs while the reply waits for its wire time (before
+    any byte of it is written), and the reply still keeps its wire time."""
+    baud = 19200
+    order: list[str] = []
+    with PtySerialEndpoint(baud=baud) as ep:
+        def on_receive(chunk: bytes, t_done: float) -> None:
+            def idle() -> None:
+                order.append(f"idle after {ep.bytes_out} bytes out")
+
+            ep.transmit_here([(ep.reply_start(t_done, 0.005), b"\x55" * 20)], idle)
+            order.append("sent")
+
+        ep.start(on_receive)
+        with serial.Serial(ep.path, baud, timeout=3) as port:
+            start = time.monotonic()
+            port.write(b"?")
+            got = port.read(20)
+            elapsed = time.monotonic() - start
+    assert got == b"\x55" * 20
+    assert order == ["idle after 0 bytes out", "sent"]
+    assert elapsed >= 21 * 10 / baud + 0.005

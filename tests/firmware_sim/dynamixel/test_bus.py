@@ -364,3 +364,21 @@ def test_collision_fault_drops_host_bytes_sent_during_a_reply(make_bus):
     assert [len(r.params) for r in replies] == [200]  # the read status only: ping lost
     assert bus.collisions == 1
     assert c.one(ping(1)).id == 1  # after the reply the line is free again
+
+
+def test_while_a_host_talks_the_physics_ticks_in_idle_time_and_stops_when_it_is_quiet(
+        make_bus):
+    """Real time, wire timing: after a request the reader runs the 1 ms ticks as their
+    boundaries pass (not when the next request arrives), for as long as the host has
+    been talking recently; a quiet bus costs no wake-ups."""
+    from firmware_sim.devices.dynamixel.bus import IDLE_TICKS_WHILE_ACTIVE_S
+
+    bus, c = make_bus(ids=[1], wire_timing=True, clock=REAL_TIME)
+    assert c.one(ping(1)).id == 1
+    t0 = bus.sim_time_s
+    time.sleep(0.02)  # no request in between
+    assert bus.sim_time_s - t0 >= 0.01  # ticked while idle (a loaded machine is late)
+    time.sleep(IDLE_TICKS_WHILE_ACTIVE_S + 0.05)
+    quiet = bus.sim_time_s
+    time.sleep(0.03)
+    assert bus.sim_time_s == quiet  # the host is quiet: no idle ticks
