@@ -301,6 +301,8 @@ class Link:
                  start: float = 0.0) -> Exception:
         """The error a failed transaction raises (its replies in ``.partial``); ``ended``
         says how the wait ended, ``start`` when the request went out (monotonic s)."""
+        # the resync before the next request: shorter after a cut (see __init__)
+        self._quiet_s = self.gap_s if ended is Ended.STALLED else None
         request = outcome.request
         what = request.what
         if outcome.echo_mismatch is not None:
@@ -321,7 +323,6 @@ class Link:
                                               f"({corrupt.data[:24].hex(' ')})",
                                      device=self.device)
         elif ended is Ended.STALLED:
-            self._quiet_s = self.gap_s
             self.stats.timeouts += 1
             self.stats.cut_replies += 1
             err = ReplyCutError(missing, what, time.monotonic() - start, self.port.port_name,
