@@ -78,7 +78,9 @@ INLINE_REPLIES = True
 #: While a host has sent something within this long, the physics ticks in the reader's
 #: idle time, just after each 1 ms tick boundary (:meth:`SimulatedDynamixelBus._idle`),
 #: not when the next request arrives and waits for it (16 servos: ~150 µs a tick), s.
-IDLE_TICKS_WHILE_ACTIVE_S = 0.05
+#: Short: a loop faster than ~300 Hz, where that wait costs rate, keeps it going; a
+#: slower one (the daemon's 200 Hz) costs at most three extra wake-ups per request.
+IDLE_TICKS_WHILE_ACTIVE_S = 0.003
 #: How long after a tick boundary the idle tick runs, s (the wake-up is late anyway).
 IDLE_TICK_SLACK_S = 0.00002
 
@@ -306,8 +308,7 @@ class SimulatedDynamixelBus:
         host byte not read yet has not arrived in the model (the reader timestamps
         arrival), so a tick whose boundary has passed cannot depend on it. Returns
         the next tick boundary (monotonic s), or None when the host is quiet."""
-        if self._closed or self._stepper.world is not None \
-                or time.monotonic() - self._last_rx_end > IDLE_TICKS_WHILE_ACTIVE_S:
+        if self._closed or self._stepper.world is not None:
             return None
         with self._lock:
             self._advance()
@@ -315,6 +316,8 @@ class SimulatedDynamixelBus:
                 servo.prepare_present()
             ahead = max(0.0, self._sim_now - (self.clock.now() + self._offset_s))
             carry = self._stepper.carry_s
+        if time.monotonic() - self._last_rx_end > IDLE_TICKS_WHILE_ACTIVE_S:
+            return None  # the host is not cycling fast: the next request catches up
         return time.monotonic() + ahead + (TICK_S - carry) + IDLE_TICK_SLACK_S
 
     # ------------------------------------------------------------ receiving

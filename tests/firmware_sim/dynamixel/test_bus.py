@@ -376,9 +376,8 @@ def test_while_a_host_talks_the_physics_ticks_in_idle_time_and_stops_when_it_is_
     bus, c = make_bus(ids=[1], wire_timing=True, clock=REAL_TIME)
     assert c.one(ping(1)).id == 1
     t0 = bus.sim_time_s
-    time.sleep(0.02)  # no request in between
-    assert bus.sim_time_s - t0 >= 0.01  # ticked while idle (a loaded machine is late)
-    time.sleep(IDLE_TICKS_WHILE_ACTIVE_S + 0.05)
+    time.sleep(IDLE_TICKS_WHILE_ACTIVE_S + 0.05)  # no request in between
     quiet = bus.sim_time_s
+    assert quiet - t0 >= 0.001  # at least the first tick ran in idle time
     time.sleep(0.03)
-    assert bus.sim_time_s == quiet  # the host is quiet: no idle ticks
+    assert bus.sim_time_s == quiet  # the host is quiet: no more idle ticks
