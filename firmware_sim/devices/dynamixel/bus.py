@@ -28,7 +28,7 @@ wire timing, echo, byte faults) and the schedule of replies on the wire.
   write pass, not 16 sleeps. ``wire_timing=False`` drops all modelled delays.
   In real time the physics then runs ahead to the end of the replies on the
   modelled wire (no request can reach the servos before it) while the reply
-  waits for its wire time, and, while a host is talking, each 1 ms tick runs
+  waits for its wire time, and, while a host cycles fast, each 1 ms tick runs
   just after its boundary in the reader's idle time, with the polled Present*
   items brought up to date (:meth:`SimulatedDynamixelBus._idle`), so the next
   request is answered without waiting for that work.
@@ -302,7 +302,7 @@ class SimulatedDynamixelBus:
         self.close()
 
     def _idle(self) -> float | None:
-        """The reader's idle work (PtySerialEndpoint.on_idle): while a host is talking,
+        """The reader's idle work (PtySerialEndpoint.on_idle): while a host cycles fast,
         run the physics ticks that are due and bring the polled Present* items up to
         date now, so that the next request is answered without that work. Causal: a
         host byte not read yet has not arrived in the model (the reader timestamps

@@ -204,15 +204,19 @@ class Link:
             now = time.monotonic()
             if now < due:
                 until = due
-            elif not request.fast:
-                break  # late or short: the conversation explains what came
+            elif not request.fast and got:
+                # A chain short at its due time: an error status carries no data, so
+                # it may be complete already; the conversation can tell.
+                break
             elif got:
                 # A fast reply has one length whatever its entries say (an error entry
                 # carries zeros): late is only late, so wait on for all of it -- while it
                 # is under way, only as long as its bytes keep coming.
                 until = min(deadline, (last_rx or now) + gap)
             else:
-                until = min(deadline, now + gap)  # look again soon: has it begun?
+                # Nothing yet (a late reply, or silence): wait for all of it, looking
+                # again every gap_s whether it has begun (and stopped mid-packet).
+                until = min(deadline, now + gap)
             n = port.read_into(view[got:], reply_length - got, until)
             if n:
                 got += n
