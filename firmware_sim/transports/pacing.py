@@ -116,7 +116,13 @@ def pace(parts: Sequence[tuple[float, bytes]], line_free: float, byte_time: floa
         step = size if size * byte_time <= PACE_CHUNK_S else sent + 1
         wake = min(chain_end, max(start + step * byte_time, now + PACE_CHUNK_S))
         if wake == chain_end:
+            # Everything left goes out at the end: build it before the wait, so only
+            # the write follows the instant (the host's wait ends on this write).
+            rest = bytearray(schedule[k][1][sent:])
+            for _, data in schedule[k + 1:]:
+                rest += data
             arrive_at(chain_end)
-        else:
-            sleep_until(wake)
+            write(bytes(rest))
+            break
+        sleep_until(wake)
     return chain_end, idle
