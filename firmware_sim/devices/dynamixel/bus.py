@@ -27,8 +27,13 @@ wire timing, echo, byte faults) and the schedule of replies on the wire.
   instant (:meth:`PtySerialEndpoint.send_chain`), so 16 replies cost one paced
   write pass, not 16 sleeps. ``wire_timing=False`` drops all modelled delays.
   In real time the physics then runs ahead to the end of the replies on the
-  modelled wire (no request can reach the servos before it), so the next
-  request finds it up to date and is answered without a catch-up.
+  modelled wire (no request can reach the servos before it) while the reply
+  waits for its wire time, and, while a host cycles fast, each 1 ms tick runs
+  just after its boundary in the reader's idle time, with the polled Present*
+  items brought up to date (:meth:`SimulatedDynamixelBus._idle`), so the next
+  request is answered without waiting for that work.
+* **Faults that cut a reply** (``truncate=ID``): that servo's status stops
+  after its first half and nothing follows it on the line.
 * **Half-duplex collisions** (fault key ``collisions``, wire timing on): host
   bytes sent while a servo's reply occupies the modelled wire are lost to the
   servos (counted in ``collisions``).
@@ -42,6 +47,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Protocol
@@ -57,6 +63,7 @@ from .firmware import DynamixelFirmware
 from .interface2 import Reply
 from .lockstep import LockStep
 from .models import model_number, servo_model
+from .physics import TICK_S
 from .servo import HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_OVERLOAD, SimulatedServo
 
 log = logging.getLogger(__name__)
@@ -68,9 +75,19 @@ WORLD_SYNC_S = 0.01
 #: is idle (False: always by the pty's writer thread; kept for comparison benchmarks).
 INLINE_REPLIES = True
 
+#: While a host has sent something within this long, the physics ticks in the reader's
+#: idle time, just after each 1 ms tick boundary (:meth:`SimulatedDynamixelBus._idle`),
+#: not when the next request arrives and waits for it (16 servos: ~150 µs a tick), s.
+#: Short: a loop faster than ~300 Hz, where that wait costs rate, keeps it going; a
+#: slower one (the daemon's 200 Hz) costs at most three extra wake-ups per request.
+IDLE_TICKS_WHILE_ACTIVE_S = 0.003
+#: How long after a tick boundary the idle tick runs, s (the wake-up is late anyway).
+IDLE_TICK_SLACK_S = 0.00002
+
 FAULT_KEYS: dict[str, type] = {
     **BYTE_FAULT_KEYS,
     "mute": list,
+    "truncate": list,
     "overload": list,
     "overheat": list,
     "voltage": list,
@@ -145,6 +162,8 @@ class SimulatedDynamixelBus:
                 self._servo_for_fault(key, sid).inject_hardware_error(bits)
         for sid in parsed.get("mute", []):
             self._servo_for_fault("mute", sid).muted = True
+        for sid in parsed.get("truncate", []):
+            self._servo_for_fault("truncate", sid).truncates = True
         self._last_rx_end = 0.0
         self._reply_end = 0.0
         self._tx_windows: deque[tuple[float, float]] = deque()
@@ -162,6 +181,8 @@ class SimulatedDynamixelBus:
         on_advance = getattr(clock, "on_advance", None)
         if not clock.realtime and callable(on_advance):
             on_advance(self._on_clock)
+        if clock.realtime and wire_timing:
+            self.endpoint.on_idle = self._idle
         self.endpoint.start(self._on_receive)
 
     def _servo_for_fault(self, key: str, sid: int) -> SimulatedServo:
@@ -280,6 +301,25 @@ class SimulatedDynamixelBus:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _idle(self) -> float | None:
+        """The reader's idle work (PtySerialEndpoint.on_idle): while a host cycles fast,
+        run the physics ticks that are due and bring the polled Present* items up to
+        date now, so that the next request is answered without that work. Causal: a
+        host byte not read yet has not arrived in the model (the reader timestamps
+        arrival), so a tick whose boundary has passed cannot depend on it. Returns
+        the next tick boundary (monotonic s), or None when the host is quiet."""
+        if self._closed or self._stepper.world is not None:
+            return None
+        with self._lock:
+            self._advance()
+            for servo in self.firmware.all:
+                servo.prepare_present()
+            ahead = max(0.0, self._sim_now - (self.clock.now() + self._offset_s))
+            carry = self._stepper.carry_s
+        if time.monotonic() - self._last_rx_end > IDLE_TICKS_WHILE_ACTIVE_S:
+            return None  # the host is not cycling fast: the next request catches up
+        return time.monotonic() + ahead + (TICK_S - carry) + IDLE_TICK_SLACK_S
+
     # ------------------------------------------------------------ receiving
     def _on_receive(self, chunk: bytes, t_done: float) -> None:
         try:
@@ -329,29 +369,45 @@ class SimulatedDynamixelBus:
         parts: list[tuple[float, bytes]] = []
         for reply in replies:
             delay = reply.servo.return_delay_s
+            data, cut = reply.data, reply.cut
+            if reply.servo.truncates and not cut:
+                # Fault: the status stops mid-packet (a byte lost, a servo browning out);
+                # nothing after it reaches the line.
+                data, cut = data[:max(1, len(data) // 2)], True
             # The first reply waits the request's turnaround (and any fault latency);
             # each later one its own delay after the previous status.
             start = endpoint.reply_start(t, delay) if not parts else (t + delay if timed else t)
-            parts.append((start, reply.data))
-            t = start + len(reply.data) * byte_time if timed else start
+            parts.append((start, data))
+            t = start + len(data) * byte_time if timed else start
             if timed and self.model_collisions:
                 self._tx_windows.append((start, t))
+            if cut:
+                break
         self._reply_end = t
+
+        def catch_up() -> None:
+            # Half duplex: nothing reaches the servos before these replies have crossed
+            # the wire, so the physics can run up to that instant now, while the bytes
+            # wait for their wire time, instead of when the next request arrives (where
+            # it would delay the answer); so can the Present* items a host keeps polling.
+            if timed and self.clock.realtime:
+                self._advance(until=t)
+                for servo in self.firmware.all:
+                    servo.prepare_present()
+
         # From the reader thread, with the line idle: pace the replies right here (no
-        # hand-over to the writer thread; see PtySerialEndpoint.transmit_here). Modelled
-        # collisions need the reader free to hear the host while a reply is out.
-        if not (INLINE_REPLIES and not self.model_collisions
-                and endpoint.transmit_here(parts)):
+        # hand-over to the writer thread; see PtySerialEndpoint.transmit_here), the
+        # catch-up in the wait. Modelled collisions need the reader free to hear the
+        # host while a reply is out.
+        inline = (INLINE_REPLIES and not self.model_collisions
+                  and endpoint.transmit_here(parts, catch_up))
+        if not inline:
             endpoint.send_chain(parts)
         for reply in replies:
             for action in reply.after:
                 action()
-        if timed and self.clock.realtime:
-            # Half duplex: nothing reaches the servos before these replies have crossed
-            # the wire, so the physics can run up to that instant now, while the writer
-            # paces the bytes, instead of when the next request arrives (where it would
-            # delay the answer).
-            self._advance(until=t)
+        if not inline:
+            catch_up()
 
 
 __all__ = ["FAULT_KEYS", "ServoWorld", "SimulatedDynamixelBus", "parse_faults"]

@@ -70,6 +70,9 @@ class SimulatedServo(ServoTruth, ServoPhysics):
         self.on_topology_change: Callable[[], None] = lambda: None
         self._topology: tuple[int, int, int] | None = None
         self.muted = False
+        #: fault: this servo's statuses stop after their first half (the rest of the
+        #: transmission, later servos of a chain included, never reaches the line)
+        self.truncates = False
         self._supply_v = model.motor.nominal_voltage_v
         self.sim_time_s = 0.0
         self.boot_until_s = 0.0
@@ -78,6 +81,7 @@ class SimulatedServo(ServoTruth, ServoPhysics):
         self._carry_s = 0.0
         self._settled = False
         self._present_dirty = True
+        self._polled = False  # Present* read since they were last brought up to date
         self._overload_s = 0.0
         self._registered: tuple[int, bytes] | None = None
         self._backup: dict[str, int] | None = None
@@ -227,8 +231,26 @@ class SimulatedServo(ServoTruth, ServoPhysics):
         """READ as the firmware serves it; raises WriteRefused(Access Error)."""
         if (address < self._present_hi and address + length > self._present_lo) \
                 or self.memory.touches_indirect(address, length):
-            self._refresh_present()
+            if self._present_dirty or self._reads_clock_items(address, length):
+                self._refresh_present()
+            self._polled = True
         return self.memory.read(address, length)
+
+    def _reads_clock_items(self, address: int, length: int) -> bool:
+        """True if a read of ``length`` bytes at ``address`` covers an item that moves
+        with time alone (without a physics tick: Realtime Tick, the temperature), so
+        that Present* must be refreshed even when nothing else changed. Conservative
+        here; the X / MX(2.0) firmware narrows it."""
+        return True
+
+    def prepare_present(self) -> None:
+        """Bring the Present* items up to the physics now, if the host has been reading
+        them: the bus calls it in idle time (while a reply is on the modelled wire), so
+        the next read finds them current instead of computing them before it can answer.
+        The values are those a read would compute at this simulated instant."""
+        if self._polled and self._present_dirty:
+            self._refresh_present()
+            self._polled = False
 
     def check_write(self, address: int, data: bytes) -> list[tuple[Item, int]]:
         """Validate a host write; raises :class:`WriteRefused`."""
