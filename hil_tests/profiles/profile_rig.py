@@ -43,6 +43,7 @@ from e2e_cases import (
 )
 
 from handctl.daemon.client import ApiError, DaemonClient
+from handctl.daemon.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
 from handctl.daemon.telemetry import read_recording
 from handctl.demo.session import (
     DaemonProcess,
@@ -257,7 +258,10 @@ def start_rig(profile: str, tmp: Path, hil_target: Any, *, faults: str | None = 
     if hil_target.is_real(kind):
         endpoints: dict[str, str] = {bus: str(hil_target.real(kind))}
     else:
-        sim = SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0)
+        # as handctl demo runs it: the simulator (the devices' microcontrollers) under
+        # SCHED_FIFO one below the daemon's loop (docs/daemon.md, "Real-time scheduling")
+        sim = SimulatedHandProcess.start(profile, faults=faults, ready_timeout_s=60.0,
+                                         rt_priority=DEFAULT_RT_PRIORITY - 1)
         endpoints = sim.endpoints.buses
         daemon_profile = profile if profile_window else simulator_profile(profile, tmp)
     record = tmp / f"{profile}-rec"
