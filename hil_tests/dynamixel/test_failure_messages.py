@@ -189,3 +189,38 @@ def test_on_a_lossy_line_a_byte_lost_mid_packet_costs_the_bound_not_the_window(
     # the bound (about 5 ms) plus the grace after the wire-time end and the resync
     # of the previous failure; a whole window would be 100 ms
     assert sorted(cut)[len(cut) // 2] < 0.05
+
+
+@pytest.mark.parametrize("fault", ["truncate=2", "mute=2"])
+def test_a_fast_read_ends_when_its_due_time_is_its_deadline(
+        make_dxl: Callable[..., DxlRig], hil_target: object, fault: str) -> None:
+    """On a loaded link the reply grace grows to the host latency, and with Return Delay
+    Time 0 a fast read's due time then equals its deadline. The one-shot fast read used to
+    tell "still before the deadline" by ``until == due``: with the two equal it never
+    stopped, and the bus thread spun at a whole core, "still reading" (found on srrs's
+    lossy bus under load). A reply cut or missing must still end, in a bounded time."""
+    import threading
+
+    sim_only(hil_target)
+    target = make_dxl(ids=(1, 2, 3), faults=fault, retries=0, wire_timing=True,
+                      host_latency_s=0.02)
+    bus = target.driver
+    bus.tables[2] = bus.table(1)  # same model (servo 2 does not answer whole)
+    reader = bus.group_reader([1, 2, 3], ["Present Position"], fast=True)
+    bus.link.lateness_s = 1.0  # a loaded link: the grace is the whole host latency
+    outcome: list[BaseException | None] = []
+
+    def read() -> None:
+        try:
+            reader.read()
+            outcome.append(None)
+        except BaseException as exc:  # the typed timeout expected
+            outcome.append(exc)
+
+    worker = threading.Thread(target=read, daemon=True)
+    t0 = time.monotonic()
+    worker.start()
+    worker.join(10.0)
+    assert not worker.is_alive(), "the fast read did not end (spinning on due == deadline)"
+    assert isinstance(outcome[0], DynamixelTimeout), outcome
+    assert time.monotonic() - t0 < 5.0  # the window is 20 ms; generous for a loaded machine

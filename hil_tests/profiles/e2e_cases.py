@@ -50,8 +50,11 @@ def lossy_spec(profile: str, dropped_replies: float, corrupt_bytes: float) -> st
 #: ruth's replies, 5.8 % of srrs's and 1.2 % of heidari's are damaged)
 LOSSY = {p: lossy_spec(p, 0.01, 0.001) for p in PROFILES}
 #: a much worse bus, 1 % of every reply *byte* lost (19 % of ruth's replies, 40 % of
-#: srrs's, 2 % of heidari's; what these tests used before), opt-in (:data:`HARSH_ONLY`
-#: says why)
+#: srrs's, 2 % of heidari's; what these tests used before). It was opt-in while it
+#: failed on two bugs, fixed since: the daemon's ``enable`` was not retried after a lost
+#: reply (3 of 6 ruth activations faulted), and the Dynamixel fast read looped forever
+#: once its due time equalled its deadline (a loaded link's grace reaches the host
+#: latency; the bus thread spun at a whole core, "still reading")
 LOSSY_HARSH = {p: (None if LOSSY[p] is None else
                    f"{KIND[p][1]}.drop=0.01,{KIND[p][1]}.corrupt=0.001,{KIND[p][1]}.seed=7")
                for p in PROFILES}
@@ -65,8 +68,8 @@ SKIP_E2E = os.environ.get("HANDCTL_SKIP_PROFILES_E2E") == "1"
 E2E = pytest.mark.skipif(SKIP_E2E, reason="HANDCTL_SKIP_PROFILES_E2E=1 skips the "
                          "per-profile end-to-end runs through the daemon")
 #: ``HANDCTL_PROFILES_E2E=1`` also runs the opt-in cases: the ones that fail on a known
-#: bug outside these tests, each skipped with its reason (the harsh lossy bus below, and
-#: srrs's lossy bus, test_profiles_hil.py's LOAD_OPEN).
+#: bug outside these tests, each skipped with its reason (test_profiles_hil.py's
+#: LOAD_OPEN).
 OPT_IN = os.environ.get("HANDCTL_PROFILES_E2E") == "1"
 
 
@@ -75,31 +78,5 @@ def opt_in(reason: str) -> pytest.MarkDecorator:
     return pytest.mark.skipif(not OPT_IN, reason=f"{reason}; run with HANDCTL_PROFILES_E2E=1")
 
 
-#: The harsh lossy bus (:data:`LOSSY_HARSH`) is opt-in because it fails on a daemon bug,
-#: not on the test: the supervisor's ``enable`` action (daemon/operations.py
-#: ``Operations.action``) is tried once, and one reply lost twice in a row (the Dynamixel
-#: link retries once) among the enable's writes and reads faults the daemon ("enable
-#: failed: dxl: DynamixelTimeout: servo 3: reply to WRITE 64 incomplete");
-#: ``safe_stop`` gets a second try there, ``enable`` (idempotent as well) does not.
-#: Measured: 3 of 6 activations of ruth failed so (22:03 UTC, load 1.2).
-HARSH_ONLY = opt_in("1 % lost reply bytes fault the daemon's enable (daemon/operations.py "
-                    "Operations.action does not retry enable after a lost reply, unlike "
-                    "safe_stop)")
-#: srrs's lossy bus at the issue's rates fails under load on a driver bug: the bus owner
-#: thread spins in ``SerialPort.read_into``'s select loop (transports/serial_port.py,
-#: ``select`` at line 268) under ``Link.read_whole`` (drivers/dynamixel/link.py:170,
-#: FAST_SYNC_READ's one-shot read; ruth's MX-64s read with SYNC_READ through the general
-#: path and pass) after lost bytes: thread state R at ~65 % of a core, ``buses.dxl.busy
-#: "reading"`` for 15 s and more, no read back after it; the loop then waits out the
-#: hold action's 3 s ("hold failed: dxl: hold not done within 3.0 s", lifecycle fault),
-#: so ``release`` gets "the control loop did not answer within 2.0 s", and stopping the
-#: daemon takes ~11 s. Seen in 3 of 4 runs with a CPU hog beside it (22:17-22:21 UTC, load
-#: 4.5-8.5); stacks by faulthandler on SIGUSR1.
-SPIN_ONLY = opt_in("srrs on a lossy bus: the Dynamixel bus owner thread spins in "
-                   "SerialPort.read_into (serial_port.py:268) under Link.read_whole "
-                   "(link.py:170, the FAST_SYNC_READ path) after lost bytes, the loop waits "
-                   "out the hold's 3 s and faults (e2e_cases.SPIN_ONLY)")
-
-
-__all__ = ["E2E", "HARSH_ONLY", "KIND", "LOSSY", "LOSSY_HARSH", "OPT_IN", "PROFILES",
-           "REPLY_BYTES", "SPIN_ONLY", "lossy_spec", "opt_in", "per_byte"]
+__all__ = ["E2E", "KIND", "LOSSY", "LOSSY_HARSH", "OPT_IN", "PROFILES", "REPLY_BYTES",
+           "lossy_spec", "opt_in", "per_byte"]

@@ -33,13 +33,11 @@ from typing import Any
 import tomlkit
 from e2e_cases import (
     E2E,
-    HARSH_ONLY,
     KIND,
     LOSSY,
     LOSSY_HARSH,
     OPT_IN,
     PROFILES,
-    SPIN_ONLY,
 )
 
 from handctl.daemon.client import ApiError, DaemonClient
@@ -344,6 +342,6 @@ def kill_hard(rig: ProfileRig) -> int | None:
     return rig.daemon.stop(signal.SIGKILL, timeout_s=10.0)
 
 
-__all__ = ["E2E", "HARSH_ONLY", "KIND", "LOSSY", "LOSSY_HARSH", "OPT_IN", "PROFILES",
-           "SPIN_ONLY", "ApiError", "ProfileRig", "grasp", "kill_hard", "outside_limits",
-           "release", "running", "start_grasp", "start_rig", "toml_limits_rad"]
+__all__ = ["E2E", "KIND", "LOSSY", "LOSSY_HARSH", "OPT_IN", "PROFILES", "ApiError", "ProfileRig",
+           "grasp", "kill_hard", "outside_limits", "release", "running", "start_grasp",
+           "start_rig", "toml_limits_rad"]

@@ -6,8 +6,7 @@ hands, ``maestro.drop``/``maestro.corrupt`` on heidari) act on every byte the
 device sends back, so a reply loses a byte (a timeout, retried) or arrives with a
 flipped bit (a checksum or CRC error, retried); the per-byte drop rate is the one
 that loses 1 % of the cyclic reads' replies (``e2e_cases.lossy_spec``). A much
-worse bus, 1 % of every byte lost, is run on request (``e2e_cases.HARSH_ONLY``
-says why it is not in the suite). tum is
+worse bus, 1 % of every byte lost, runs too (the ``-harsh`` cases). tum is
 not here: its CAN station has no byte faults (a CAN frame with a flipped bit is
 discarded by the controller's CRC and never reaches the host; the station's own
 faults are per node: ``drop_status``, ``stale``), see docs/hand_sequences.md.
@@ -25,10 +24,8 @@ from typing import Any
 import pytest
 from profile_rig import (
     E2E,
-    HARSH_ONLY,
     LOSSY,
     LOSSY_HARSH,
-    SPIN_ONLY,
     ProfileRig,
     grasp,
     outside_limits,
@@ -41,10 +38,8 @@ pytestmark = [pytest.mark.backdoor("dynamixel"), E2E]
 #: how long the hand holds on the lossy bus between grasp and release, s: 200 cycles at
 #: ruth's and srrs's 200 Hz (ruth: ~600 replies, ~3 % = ~18 of them damaged)
 HOLD_S = 1.0
-CASES = [pytest.param((p, spec), id=p, marks=[SPIN_ONLY] if p == "srrs" else [])
-         for p, spec in LOSSY.items() if spec] + [
-    pytest.param((p, spec), id=f"{p}-harsh", marks=HARSH_ONLY)
-    for p, spec in LOSSY_HARSH.items() if spec]
+CASES = [pytest.param((p, spec), id=p) for p, spec in LOSSY.items() if spec] + [
+    pytest.param((p, spec), id=f"{p}-harsh") for p, spec in LOSSY_HARSH.items() if spec]
 
 
 @pytest.fixture(scope="module", params=CASES)

@@ -65,21 +65,12 @@ TUM_OPEN: dict[str, str] = {
 #: (profile, test) run only with HANDCTL_PROFILES_E2E=1: they fail on the loaded machine
 #: by a bug outside these tests, named here (docs/hand_sequences.md has the runs)
 LOAD_OPEN: dict[tuple[str, str], str] = {
-    ("srrs", "sequence"):
-        "on a loaded machine (one CPU hog beside it, load 4.5) srrs's grasp loses finger "
-        "1's contact while the operator still holds the object (world event contact_lost "
-        "before let_go), the supervisor does not see it, and the 10° rotation about x then "
-        "turns the object 16° (error 6.5-7.5°) while it reports 'rotated 10.0°': 4 of 5 and "
-        "1 of 4 runs; 0 of 4 unloaded (error 1.3-1.5°). The grasp's contact detection under "
-        "late cycles is the supervisor's (supervisor/srrs*.py); run with "
-        "HANDCTL_PROFILES_E2E=1",
     ("tum", "sequence"):
-        "on a loaded machine (load 6-7, other sessions) tum's object fell during the 2 mm "
-        "move while the supervisor went back to holding (world truth dropped=True, "
-        "supervisor state holding 0.5 s later: the drop is not seen): 1 of 11 runs, another "
-        "1 of 11 went to the safe state starved (every joint 0.25 s old); the move under "
-        "late cycles is the supervisor's (supervisor/tum*.py); run with "
-        "HANDCTL_PROFILES_E2E=1",
+        "tum's sequence waits for the simulated operator to let go of the object, which it "
+        "does once all 12 pistons have been still for 0.3 s; a force-controlled hold that "
+        "hunts delays that past the test's 10 s (1 of 4 runs with two CPU hogs beside it, "
+        "23:02 UTC; earlier, without real-time scheduling, 1 of 11 also dropped the object "
+        "in the move unseen: supervisor/tum*.py); run with HANDCTL_PROFILES_E2E=1",
 }
 
 
