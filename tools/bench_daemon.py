@@ -122,6 +122,11 @@ def summarise_recording(path: Path, t_from: float, t_to: float) -> dict[str, Any
     missed_late = [m["lateness_s"] * 1e3 for m in miss_states]
     return {"cycles": len(states), "slots": len(states) + skipped,
             "missed_cycles": {"n": len(miss_states), "stages": missed_stages,
+                              # the first few, as they were: lateness and stage times, ms
+                              "examples": [{"late": round(m["lateness_s"] * 1e3, 2),
+                                            **{k: round(v * 1e3, 2)
+                                               for k, v in m["stages_s"].items()}}
+                                           for m in miss_states[:8]],
                               "lateness_ms_mean": statistics.fmean(missed_late)
                               if missed_late else None},
             "achieved_rate_hz": len(states) / (t_to - t_from),
