@@ -81,8 +81,12 @@ class Lockstep:
         return out
 
     def observe(self) -> Observation:
-        """One read of the hand, stamped on the world's clock."""
-        hs = self.hand.read(time.monotonic() + 1.0)
+        """One read of the hand, stamped on the world's clock.
+
+        On a CAN hand the world's step has already sent this cycle's status frames, so
+        the read waits only for their delivery (50 ms): a hung drive sends none, and
+        waiting a second for it in every cycle made a hung-drive test take 90 s."""
+        hs = self.hand.read(time.monotonic() + (0.05 if self.streamed else 1.0))
         s = hs.sample
         stamp = np.where(np.isnan(s.stamp_s), np.nan, self.t_s)
         sample = dataclasses.replace(s, t_s=self.t_s, stamp_s=stamp)
