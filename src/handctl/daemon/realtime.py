@@ -34,16 +34,21 @@ def check_priority(priority: int) -> int:
 
 
 def make_this_thread_realtime(priority: int) -> str:
-    """Put the calling thread under ``SCHED_FIFO`` at ``priority`` (0: leave it).
+    """Put the calling thread under ``SCHED_FIFO`` at ``priority`` (0: the normal
+    scheduler — also for a thread that inherited SCHED_FIFO from the thread that
+    started it, as the slow-work thread the loop starts does; lowering needs no
+    privilege).
 
     Returns what the thread runs under, for status and logs: ``"fifo 50"``,
     ``"normal"`` (asked for 0) or ``"normal (why it could not)"``.
     """
     check_priority(priority)
-    if priority == 0:
-        return "normal"
     if not hasattr(os, "sched_setscheduler"):  # not Linux
-        return "normal (no SCHED_FIFO on this platform)"
+        return "normal" if priority == 0 else "normal (no SCHED_FIFO on this platform)"
+    if priority == 0:
+        if os.sched_getscheduler(0) != os.SCHED_OTHER:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        return "normal"
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except OSError as exc:

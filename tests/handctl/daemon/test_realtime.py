@@ -39,6 +39,31 @@ def test_a_priority_is_either_granted_or_refused_with_the_reason() -> None:
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
 
+def test_zero_takes_an_inherited_fifo_policy_back_to_normal() -> None:
+    # the slow-work thread is started by the (real-time) loop thread and inherits its
+    # policy; its initializer asks for 0, which must mean the normal scheduler
+    out: list[tuple[str, str, int]] = []
+
+    def child() -> None:
+        said = make_this_thread_realtime(0)
+        out.append(("child", said, os.sched_getscheduler(0)))
+
+    def parent() -> None:
+        said = make_this_thread_realtime(10)
+        t = threading.Thread(target=child)
+        t.start()
+        t.join(5.0)
+        out.append(("parent", said, os.sched_getscheduler(0)))
+
+    p = threading.Thread(target=parent)
+    p.start()
+    p.join(5.0)
+    (_, child_said, child_policy), (_, parent_said, _) = out
+    if parent_said != "fifo 10":
+        pytest.skip(f"no SCHED_FIFO here to inherit: {parent_said}")
+    assert child_said == "normal" and child_policy == os.SCHED_OTHER
+
+
 @pytest.mark.parametrize("bad", [-1, 100])
 def test_out_of_range_priorities_are_refused_by_name(bad: int) -> None:
     with pytest.raises(ValueError, match=f"real-time priority {bad} must be 0"):
