@@ -90,8 +90,9 @@ class ControlLoop:
         self.stats = LoopStats(settings.period_s)
         self.plant: Plant | None = None
         self.supervisor: Supervisor | None = None
-        #: the supervisor's slow computations (grasp checks: solver calls of 1-14 ms)
-        #: run here, off the loop thread; one thread, so they run in order
+        #: the supervisor's slow computations (grasp checks: solver calls of 1-14 ms;
+        #: the requests' validation and planning) run here, off the loop thread, on the
+        #: normal scheduler; one thread, so they run in order
         self.worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="slow-work",
                                          initializer=make_this_thread_realtime, initargs=(0,))
         self.device_watchdog: dict[str, float | None] = {}
