@@ -166,21 +166,8 @@ def test_watchdog_is_armed_over_can_and_fires():
     try:
         b.step(2)
         # The ack comes back in the next simulated sample: advance while waiting.
-        import threading
-        stop = threading.Event()
-
-        def tick():
-            while not stop.is_set():
-                b.clock.advance(b.period)
-                time.sleep(0.002)
-
-        t = threading.Thread(target=tick, daemon=True)
-        t.start()
-        try:
+        with _ticking(b):
             assert b.act.arm_watchdog(0.2) == pytest.approx(0.2)
-        finally:
-            stop.set()
-            t.join()
         assert all(n.command_timeout_s == pytest.approx(0.2) for n in b.station.nodes.values())
         b.act.command({"f1_middle": Setpoint(velocity=0.003)})
         b.step(20)
