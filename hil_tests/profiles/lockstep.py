@@ -37,6 +37,8 @@ class Lockstep:
         options: dict[str, Any] = {"clock": self.clock, "wire_timing": False}
         if object_spec is not None:
             options["object_spec"] = object_spec
+        #: how long a read waits for the devices, s (wall time: their threads deliver)
+        self.read_wait_s = 1.0
         self.sim: SimulatedHand = build_hand(path, HandOptions(**options))
         module = hand_module(profile)
         try:
@@ -81,12 +83,11 @@ class Lockstep:
         return out
 
     def observe(self) -> Observation:
-        """One read of the hand, stamped on the world's clock.
-
-        On a CAN hand the world's step has already sent this cycle's status frames, so
-        the read waits only for their delivery (50 ms): a hung drive sends none, and
-        waiting a second for it in every cycle made a hung-drive test take 90 s."""
-        hs = self.hand.read(time.monotonic() + (0.05 if self.streamed else 1.0))
+        """One read of the hand, stamped on the world's clock, waiting up to
+        :attr:`read_wait_s` for its replies or frames (a test that silences a device
+        shortens it: a hung drive sends nothing, and waiting a second for it in every
+        cycle made the hung-drive test take 90 s)."""
+        hs = self.hand.read(time.monotonic() + self.read_wait_s)
         s = hs.sample
         stamp = np.where(np.isnan(s.stamp_s), np.nan, self.t_s)
         sample = dataclasses.replace(s, t_s=self.t_s, stamp_s=stamp)

@@ -61,8 +61,16 @@ def test_the_grasp_pattern_holds_moves_and_releases_the_seeds_cuboid(tum: Lockst
     _grasp(tum)
     assert tum.states[-5:] == ["positioning", "closing", "vertical_closing", "checking",
                                "holding"]
-    # the hand's support of the object ends: only the fingers hold it
-    tum.run_until(lambda: not tum.truth()["object"]["supported"], 6.0)
+    # the hand's support of the object ends: only the fingers hold it. The world lets
+    # go by itself once all 12 pistons are still for 0.3 s, which a force-controlled
+    # hold that hunts can delay past any bound (1 run in ~10 here, and the daemon's
+    # opt-in sequence test; docs/hand_sequences.md): take it away after 0.3 s, as the
+    # hung-drive test does, so this test judges the fingers' hold, not the let-go.
+    for _ in range(round(0.3 / tum.period_s)):
+        tum.step()
+    if tum.truth()["object"]["supported"]:
+        tum.sim.backdoor.call("world.release")
+    tum.run_until(lambda: not tum.truth()["object"]["supported"], 1.0)
     for _ in range(round(0.3 / tum.period_s)):
         tum.step()
     before = tum.truth()
@@ -177,6 +185,7 @@ def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep,
     assert not tum.truth()["object"]["supported"]
     before = np.array(tum.truth()["object"]["position_m"])
     door.call("fault", fault="stuck", joint="f2_middle")
+    tum.read_wait_s = 0.05  # the hung node sends nothing: do not wait a second for it
     tum.run_until(lambda: tum.state() == "safe", 1.0)
     reason = tum.supervisor.status()["reason"]
     assert "f2_middle" in reason and "hung" in reason, reason
@@ -189,6 +198,7 @@ def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep,
     assert tum.state() == ("safe" if hung_s < 0.2 else "recovering"), tum.states
     assert len(refused) == (hung_s > 0.2) and all("not recovered yet" in r for r in refused)
     door.call("fault", fault="unstick", joint="f2_middle")
+    tum.read_wait_s = 1.0
     tum.run_until(lambda: tum.state() == "holding", 2.0)
     assert tum.states[-4:] == ["fault_hold", "safe", "recovering", "holding"] or \
         tum.states[-3:] == ["safe", "recovering", "holding"], tum.states
