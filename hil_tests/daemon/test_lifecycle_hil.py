@@ -74,7 +74,17 @@ def test_activate_move_stop_estop_recover(make_daemon) -> None:
 def test_deactivate_holds_and_stops_stepping(rig) -> None:
     c = rig.client()
     assert c.call("deactivate")["state"] == "inactive"
+    # the hold's SYNC_WRITE has no status reply: the host is done once its bytes are
+    # written, the simulator applies them a little later (seen: +1 tick on every servo
+    # when read at once, in 1 of ~4 CI runs); take the goals once they have settled
     before = rig.goals()
+    t_end = time.monotonic() + 1.0
+    while time.monotonic() < t_end:
+        time.sleep(0.02)
+        now = rig.goals()
+        if now == before:
+            break
+        before = now
     # stop is always accepted; nothing moves while inactive
     assert c.call("stop")["note"].startswith("not active")
     time.sleep(0.1)
