@@ -129,11 +129,15 @@ class SharedPart:
 
     @guard
     def recovery_done(self) -> tuple[bool, dict[str, Any]]:
-        """Recovered: fresh data without a hardware fault from every rebooted unit."""
+        """Recovered: fresh data without a hardware fault from every rebooted unit, in a
+        cycle after the one that started the recovery (that cycle's data are from before
+        the reboot: judged on them, the recovery ended in the step that began it, its
+        ``recover`` action lost its joints and the hand resumed unrebooted)."""
         a = self.assessment
         bad = [f.joint for f in self.obs.state.faults if f.kind == "hardware"] if self.obs else []
-        ok = SEVERITY_ORDER[a.level] <= 1 and not bad
-        return ok, {"level": a.level, "hardware_faults": bad}
+        started = self.t_s > self.entered_s.get("recovering", self.t_s)
+        ok = started and SEVERITY_ORDER[a.level] <= 1 and not bad
+        return ok, {"level": a.level, "hardware_faults": bad, "started": started}
 
     @guard
     def resume_ok(self) -> tuple[bool, dict[str, Any]]:
