@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
+from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, Phase, given, settings
@@ -116,12 +117,41 @@ def test_no_setpoint_ever_leaves_the_limits(hand, data, warm, feed_class, follow
                                             limits_fn):
     made = supervisor(hand, warm, feed_class, follow_fn)
     sup, t0 = made if isinstance(made, tuple) else (made, 10.0)
+    n = len(sup.hand.joints)
+    stream = data.draw(st.lists(step_strategy(n, hand), min_size=1, max_size=10))
+    _run_stream(sup, t0, stream, feed_class, limits_fn)
+
+
+def _step(lag: float = 0.0, fault: int = 0, repeat: int = 1) -> dict[str, Any]:
+    return {"pos": [0.0, 0.0, 0.0], "nan": [False] * 3, "eff": [0.0] * 3, "lag": lag,
+            "fault": fault, "joint": 0, "late": 0.0, "skipped": 0, "request": None,
+            "repeat": repeat}
+
+
+def test_a_recovery_is_not_done_in_the_step_that_began_it(feed_class, follow_fn,
+                                                          limits_fn) -> None:
+    """The example hypothesis found (CI, 2026-12-22): stale data -> the safe state, then
+    a recoverable hardware fault that clears. The supervisor went safe -> recovering ->
+    active in one step, judging the recovery on data from before the reboot: its
+    ``recover`` action had lost its joints and the hand resumed without the reboot."""
+    made = supervisor("srrs", False, feed_class, follow_fn)
+    sup, t0 = made if isinstance(made, tuple) else (made, 10.0)
+    stream = [_step(lag=0.5, repeat=6), _step(), _step(repeat=2), _step(repeat=2),
+              _step(repeat=3), _step(repeat=5), _step(repeat=7), _step(fault=3, repeat=8),
+              _step(repeat=7)]
+    decisions = _run_stream(sup, t0, stream, feed_class, limits_fn)
+    recovers = [d for d in decisions if d.action == "recover"]
+    assert recovers and all(d.recover == ("finger1",) for d in recovers), recovers
+
+
+def _run_stream(sup: Any, t0: float, stream: list[dict[str, Any]], feed_class: Any,
+                limits_fn: Any) -> list[Any]:
+    """Feed ``stream`` to ``sup`` and check every decision; returns them."""
     hand_obj = sup.hand
     feed = feed_class(hand_obj)
     feed.t_s = t0
     joints = hand_obj.joints
-    n = len(joints)
-    stream = data.draw(st.lists(step_strategy(n, hand), min_size=1, max_size=10))
+    out = []
     for s in stream:
         for _ in range(s["repeat"]):
             for k, j in enumerate(joints):
@@ -135,6 +165,7 @@ def test_no_setpoint_ever_leaves_the_limits(hand, data, warm, feed_class, follow
                 Fault(joints[s["joint"]].name, f[0], "injected", f[1])]
             feed.lateness_s, feed.skipped = s["late"], s["skipped"]
             d = feed.step(sup)
+            out.append(d)
             assert not limits_fn(hand_obj, d), (d.setpoints, sup.state)
             assert not sup._broken, sup._broken
             assert d.severity in SEVERITY_ORDER and d.action in (
@@ -145,3 +176,4 @@ def test_no_setpoint_ever_leaves_the_limits(hand, data, warm, feed_class, follow
             method, params = s["request"]
             with contextlib.suppress(RequestError):   # a refusal is fine; anything else not
                 sup.request(method, dict(params))
+    return out
