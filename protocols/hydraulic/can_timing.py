@@ -61,19 +61,20 @@ def _stuff_bit(state: int, bit: int) -> tuple[int, int]:
     return 0, 2 * run + bit
 
 
+def _stuff_bits(state: int, bits: int, width: int) -> tuple[int, int]:
+    """(stuff bits, state after) for the ``width`` bits of ``bits``, MSB first."""
+    added = 0
+    for i in range(width - 1, -1, -1):
+        n, state = _stuff_bit(state, (bits >> i) & 1)
+        added += n
+    return added, state
+
+
 def _stuff_table() -> tuple[tuple[tuple[int, int], ...], ...]:
     """[state][byte] -> (stuff bits within the byte, state after it), byte MSB first."""
-    table = []
-    for state in range(12):  # run 0..5 x last bit
-        row = []
-        for byte in range(256):
-            st, added = state, 0
-            for i in range(7, -1, -1):
-                n, st = _stuff_bit(st, (byte >> i) & 1)
-                added += n
-            row.append((added, st))
-        table.append(tuple(row))
-    return tuple(table)
+    # run 0..5 x last bit
+    return tuple(tuple(_stuff_bits(state, byte, 8) for byte in range(256))
+                 for state in range(12))
 
 
 #: The stuffing rule a byte at a time (8 times fewer Python steps than bit by bit).
@@ -82,17 +83,7 @@ _STUFF_TABLE = _stuff_table()
 
 def _lead_table() -> tuple[tuple[tuple[int, int], ...], ...]:
     """[k][bits] -> (stuff bits, state) after the first k (0..7) bits of a frame."""
-    table = []
-    for k in range(8):
-        row = []
-        for bits in range(1 << k):
-            st, added = 0, 0
-            for i in range(k - 1, -1, -1):
-                n, st = _stuff_bit(st, (bits >> i) & 1)
-                added += n
-            row.append((added, st))
-        table.append(tuple(row))
-    return tuple(table)
+    return tuple(tuple(_stuff_bits(0, bits, k) for bits in range(1 << k)) for k in range(8))
 
 
 #: The frame's leading width % 8 bits through the stuffing rule, from the start.
