@@ -193,6 +193,14 @@ def _record_dir(args: argparse.Namespace) -> Path | None:
     return Path(base) / "handctl" / "recordings"
 
 
+#: The daemon's GIL switch interval, s. Measured with tools/bench_hands.py (ruth,
+#: 20 s runs alternating, quiet machine, 2026-12-22): 0.5 ms gave 0.05-0.10 %
+#: missed cycles and lateness p99 0.24-0.37 ms over four runs; 0.1 ms gave 0-0.05 %
+#: and 0.20-0.22 ms, 50 us 0 % and 0.15 ms; daemon CPU per cycle the same within
+#: the runs' spread (1.10-1.21 ms). 0.1 ms: the gain without switching a busy
+#: worker thread every 50 us.
+SWITCH_INTERVAL_S = 0.0001
+
 def main(argv: list[str], prog: str = "handctl daemon", *, module: Any = None) -> int:
     """``module``: a hand module outside the registry (the HIL test rig uses this)."""
     args = build_parser(prog).parse_args(argv)
@@ -212,10 +220,13 @@ def main(argv: list[str], prog: str = "handctl daemon", *, module: Any = None) -
 
             zenoh = ZenohSpec.load(args.zenoh, args.zenoh_name, args.zenoh_state_hz)
         logs.setup(args.log_format, args.log_level)
-        # The loop thread needs the GIL within a fraction of its period: with the
-        # default 5 ms switch interval one busy thread (API, telemetry) could
-        # hold it for a whole 200 Hz cycle.
-        sys.setswitchinterval(0.0005)
+        # The loop and bus threads need the GIL within a fraction of the period: a
+        # thread that wants it waits one switch interval before the holder is asked
+        # to drop it, and a cycle takes it ~4 times (loop -> bus thread -> reply ->
+        # loop). With the default 5 ms one busy thread (a grasp check, telemetry)
+        # could hold it for a whole 200 Hz cycle; at 0.5 ms ruth's missed cycles were
+        # reads of 3.5-4.2 ms starting ~0.55 ms late. See SWITCH_INTERVAL_S.
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         record = TelemetrySettings(_record_dir(args), flush_s=args.flush,
                                    rotate_bytes=args.rotate_mb * 1024 * 1024,
                                    rotate_s=args.rotate_s, keep=args.keep,
