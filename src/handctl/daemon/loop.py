@@ -9,9 +9,11 @@ Each cycle (:meth:`ControlLoop._cycle`):
 2. **estimate**: merge the groups into one :class:`HandState` (the hand's own
    estimates included) and judge freshness per joint: a joint's feedback is
    fresh when younger than ``stale_cycles`` periods of the profile's rate;
-3. **step** (``active`` only): run the API requests that arrived since the
-   last cycle through ``Supervisor.request`` and step the supervisor with an
-   :class:`Observation` (state, freshness, lateness, skipped cycles);
+3. **step** (``active`` only): hand the API requests that arrived since the
+   last cycle to the slow-work thread, which validates and plans each through
+   ``Supervisor.request`` in order (a later step applies it), and step the
+   supervisor with an :class:`Observation` (state, freshness, lateness,
+   skipped cycles);
 4. **write** (``active`` only): the decision's action, then its setpoints:
    checked whole against the limits (``hand.check``), setpoints for a joint
    whose feedback is stale withheld (stale feedback means the safe command:
@@ -46,16 +48,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from handctl.actuator import Setpoint
-from handctl.daemon import guards
+from handctl.daemon import guards, stages
 from handctl.daemon.board import Board, EventSink, Snapshot, event_dict
 from handctl.daemon.lifecycle import Lifecycle, NotActiveError, State
 from handctl.daemon.realtime import make_this_thread_realtime
 from handctl.daemon.schedule import Schedule, sleep_until
 from handctl.daemon.settings import LoopSettings, Nowhere, Recorder, WatchdogGate
 from handctl.daemon.stats import LoopStats
-from handctl.errors import LimitError
 from handctl.hands.base import Hand, HandState
-from handctl.supervisor.api import Decision, Observation, RequestError, Supervisor
+from handctl.supervisor.api import Decision, Observation, Supervisor
 
 if TYPE_CHECKING:
     from handctl.daemon.operations import Operations
@@ -288,7 +289,7 @@ class ControlLoop:
                 del values["kind"], values["message"], values["t_s"]
                 self.event(ev.kind, ev.message, origin="supervisor", **values)
             if self.lifecycle.state is State.ACTIVE:
-                sent = self._write(decision, hs, fresh, due + s.period_s)
+                sent = stages.write(self, decision, hs, fresh, due + s.period_s)
             times["write"] = (t3, time.monotonic())
             self._last_decision = decision
             if first and self.lifecycle.state is State.ACTIVE:
@@ -366,59 +367,7 @@ class ControlLoop:
         supervisor = self.supervisor
         assert supervisor is not None
         for r in requests:
-            self.worker.submit(self._validate, supervisor, r)
-
-    def _validate(self, supervisor: Supervisor, r: _Inbox) -> None:
-        method, params = r.args["method"], r.args["params"]
-        try:
-            result = supervisor.request(method, params)
-        except RequestError as exc:
-            r.future.set_exception(exc)
-            return
-        except Exception as exc:
-            log.exception("supervisor request %s raised", method)
-            r.future.set_exception(exc)
-            return
-        if supervisor is not self.supervisor:  # re-activated meanwhile: it would never apply
-            r.future.set_exception(NotActiveError(self.lifecycle.state, "the hand was "
-                                                  "re-activated before the request applied"))
-            return
-        self.event("request", f"{method} accepted", method=method, params=params)
-        r.future.set_result(result)
-
-    def _write(self, decision: Decision, hs: HandState, fresh: np.ndarray,
-               deadline_s: float) -> dict[str, Setpoint]:
-        plant = self.plant
-        assert plant is not None
-        if decision.action != "none":
-            self.ops.action(decision)
-        if decision.severity == "stop":
-            self.ops.fault(f"supervisor: {decision.status or 'stop'}")
-            return {}
-        if not decision.setpoints or self.lifecycle.state is not State.ACTIVE:
-            return {}
-        try:
-            plant.hand.check(decision.setpoints)
-        except LimitError as exc:
-            self.ops.fault(f"supervisor asked for a setpoint outside the limits, none sent: "
-                           f"{exc}")
-            return {}
-        sendable: dict[str, Setpoint] = {}
-        withheld: list[str] = []
-        index = {name: i for i, name in enumerate(hs.joints)}
-        for name, sp in decision.setpoints.items():
-            joint = plant.hand.joint(name)
-            if joint.feedback and not fresh[index[name]]:
-                withheld.append(name)
-            else:
-                sendable[name] = sp
-        if withheld:
-            self.event("warning", "stale feedback: setpoints withheld for "
-                       + ", ".join(withheld), joints=withheld, throttle="stale")
-        if sendable:
-            for problem in plant.command(sendable, deadline_s):
-                self.event("warning", problem, throttle="command")
-        return sendable
+            self.worker.submit(stages.validate, self, supervisor, r)
 
     def _stale_backstop(self, now_s: float, hs: HandState, fresh: np.ndarray) -> None:
         self._stale_since = guards.stale_backstop(self, now_s, hs, fresh, self._stale_since)
