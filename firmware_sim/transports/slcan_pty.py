@@ -51,93 +51,31 @@ import contextlib
 import heapq
 import itertools
 import logging
-import re
 import threading
 import time
 
 import can
 
 from firmware_sim.transports.pty_serial import PtySerialEndpoint
+from firmware_sim.transports.slcan_codec import (
+    ERR,
+    FIRMWARE_VERSION,
+    FLAG_BUS_ERROR,
+    FLAG_ERR_PASSIVE,
+    FLAG_OVERRUN,
+    FLAG_TX_FULL,
+    HARDWARE_VERSION,
+    OK,
+    SLCAN_BITRATES,
+    btr_bitrate,
+    format_frame,
+    is_hex,
+    parse_frame,
+)
 from firmware_sim.transports.slcan_link import SlcanDeviceBus
 from protocols.hydraulic.can_timing import exact_frame_bits
 
 log = logging.getLogger(__name__)
-
-#: LAWICEL ``Sn`` codes -> bit rate.
-SLCAN_BITRATES: dict[str, int] = {
-    "S0": 10_000, "S1": 20_000, "S2": 50_000, "S3": 100_000, "S4": 125_000,
-    "S5": 250_000, "S6": 500_000, "S7": 750_000, "S8": 1_000_000,
-}
-#: Status flag bits returned by ``F`` (LAWICEL manual).
-FLAG_RX_FULL, FLAG_TX_FULL, FLAG_ERR_WARNING, FLAG_OVERRUN = 0x01, 0x02, 0x04, 0x08
-FLAG_ERR_PASSIVE, FLAG_ARB_LOST, FLAG_BUS_ERROR = 0x20, 0x40, 0x80
-HARDWARE_VERSION = "V1013"
-FIRMWARE_VERSION = "vSIM1"
-_OK, _ERR = b"\r", b"\a"
-_SJA1000_CLOCK_HZ = 8_000_000  # CAN clock = 16 MHz crystal / 2 (python-can f_clock)
-
-
-def format_frame(msg: can.Message, timestamp_ms: int | None = None) -> str:
-    """A received frame in LAWICEL ASCII (without the trailing ``\\r``)."""
-    if msg.is_extended_id:
-        head = f"{'R' if msg.is_remote_frame else 'T'}{msg.arbitration_id:08X}{msg.dlc:d}"
-    else:
-        head = f"{'r' if msg.is_remote_frame else 't'}{msg.arbitration_id:03X}{msg.dlc:d}"
-    text = head if msg.is_remote_frame else head + bytes(msg.data).hex().upper()
-    if timestamp_ms is not None:
-        text += f"{timestamp_ms % 60000:04X}"
-    return text
-
-
-def _is_hex(text: str) -> bool:
-    """Only the digits 0-9 A-F a-f (``int(x, 16)`` also takes signs, spaces, underscores and
-    non-ASCII digits, and ``bytes.fromhex`` skips spaces: a malformed line must not pass)."""
-    return _HEX.fullmatch(text) is not None
-
-
-_HEX = re.compile("[0-9A-Fa-f]*")  # exactly these 22 characters (no flags: no Unicode digits)
-
-
-def parse_frame(command: str) -> can.Message | None:
-    """Parse a ``t``/``T``/``r``/``R`` transmit command; None if malformed."""
-    kind = command[:1]
-    if kind not in ("t", "T", "r", "R"):
-        return None
-    extended = kind in ("T", "R")
-    remote = kind in ("r", "R")
-    id_len = 8 if extended else 3
-    head = command[1:2 + id_len]  # the id and the DLC digit
-    if len(head) != id_len + 1 or not _is_hex(head) or not _is_hex(command[2 + id_len:]):
-        return None
-    arbitration_id = int(head[:-1], 16)
-    dlc = int(head[-1], 16)
-    if dlc > 8:
-        return None
-    if arbitration_id >= (1 << 29 if extended else 1 << 11):
-        return None
-    payload = command[2 + id_len:]
-    if remote:
-        if payload:
-            return None
-        data = b""
-    else:
-        if len(payload) != 2 * dlc:
-            return None
-        data = bytes.fromhex(payload)
-    return can.Message(arbitration_id=arbitration_id, is_extended_id=extended,
-                       is_remote_frame=remote, dlc=dlc, data=data)
-
-
-def btr_bitrate(btr: str) -> int | None:
-    """Bit rate of SJA1000 BTR0/BTR1 (``xxyy`` hex) at the 8 MHz clock; None if malformed."""
-    if len(btr) != 4 or not _is_hex(btr):
-        return None
-    btr0, btr1 = int(btr[0:2], 16), int(btr[2:4], 16)
-    brp = (btr0 & 0x3F) + 1
-    tseg1 = (btr1 & 0x0F) + 1
-    tseg2 = ((btr1 >> 4) & 0x07) + 1
-    return round(_SJA1000_CLOCK_HZ / (brp * (1 + tseg1 + tseg2)))
-
 
 class SlcanPtyAdapter:
     """LAWICEL adapter on a pty, bridged to python-can virtual channel ``channel``.
@@ -327,7 +265,7 @@ class SlcanPtyAdapter:
             if cut < 0:
                 if len(self._rx_buffer) > 64:  # no command is this long: garbage
                     self._rx_buffer = b""
-                    self.endpoint.send(_ERR)
+                    self.endpoint.send(ERR)
                 return
             line, self._rx_buffer = self._rx_buffer[:cut], self._rx_buffer[cut + 1:]
             self.endpoint.send(self._command(line.strip(b"\n").decode("ascii", "replace")))
@@ -335,38 +273,38 @@ class SlcanPtyAdapter:
     def _command(self, cmd: str) -> bytes:
         """Execute one LAWICEL command line; returns the reply bytes."""
         if cmd == "":
-            return _OK
+            return OK
         head = cmd[0]
         if head in "tTrR":
             if not self.is_open or self.listen_only:
-                return _ERR
+                return ERR
             msg = parse_frame(cmd)
             if msg is None:
-                return _ERR
+                return ERR
             if not self._transmit(msg):
-                return _ERR  # transmit FIFO full: the bus is overloaded
+                return ERR  # transmit FIFO full: the bus is overloaded
             return b"Z\r" if head in "TR" else b"z\r"
         if head == "S" and len(cmd) == 2:
             if self.is_open or cmd not in SLCAN_BITRATES:
-                return _ERR
+                return ERR
             self.host_bitrate_bps = SLCAN_BITRATES[cmd]
-            return _OK
+            return OK
         if head == "s":
             rate = btr_bitrate(cmd[1:])
             if self.is_open or rate is None:
-                return _ERR
+                return ERR
             self.host_bitrate_bps = rate
-            return _OK
+            return OK
         if cmd in ("O", "L"):
             if self.is_open:
-                return _ERR
+                return ERR
             self.is_open, self.listen_only = True, cmd == "L"
-            return _OK
+            return OK
         if cmd == "C":
             if not self.is_open:
-                return _ERR
+                return ERR
             self.is_open = False
-            return _OK
+            return OK
         if cmd == "F":
             with self._lock:
                 flags, self.flags = self.flags, 0
@@ -379,12 +317,12 @@ class SlcanPtyAdapter:
             return f"N{self.serial_number}\r".encode("ascii")
         if cmd in ("Z0", "Z1"):
             if self.is_open:
-                return _ERR
+                return ERR
             self.timestamps = cmd == "Z1"
-            return _OK
+            return OK
         if head in "Mm" and len(cmd) == 9:
-            return _OK if _is_hex(cmd[1:]) and not self.is_open else _ERR
-        return _ERR
+            return OK if is_hex(cmd[1:]) and not self.is_open else ERR
+        return ERR
 
     def stats(self) -> dict[str, int]:
         """Counters for the backdoor and benchmarks."""

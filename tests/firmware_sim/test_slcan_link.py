@@ -10,8 +10,9 @@ import can
 import pytest
 import serial
 
+from firmware_sim.transports.slcan_codec import FLAG_BUS_ERROR, FLAG_OVERRUN
 from firmware_sim.transports.slcan_link import SlcanDeviceBus
-from firmware_sim.transports.slcan_pty import FLAG_BUS_ERROR, FLAG_OVERRUN, SlcanPtyAdapter
+from firmware_sim.transports.slcan_pty import SlcanPtyAdapter
 from protocols.hydraulic.can_timing import exact_frame_bits
 
 

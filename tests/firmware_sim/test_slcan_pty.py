@@ -8,13 +8,13 @@ import can
 import pytest
 import serial
 
-from firmware_sim.transports.slcan_pty import (
+from firmware_sim.transports.slcan_codec import (
     FLAG_BUS_ERROR,
-    SlcanPtyAdapter,
     btr_bitrate,
     format_frame,
     parse_frame,
 )
+from firmware_sim.transports.slcan_pty import SlcanPtyAdapter
 from protocols.hydraulic.can_timing import exact_frame_bits
 
 _names = itertools.count()

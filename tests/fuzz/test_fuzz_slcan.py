@@ -20,7 +20,7 @@ from fuzz_harness.slcan_host import HostCase, check_host_case, generate_host_cas
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_sim.transports.slcan_pty import parse_frame
+from firmware_sim.transports.slcan_codec import parse_frame
 
 randoms = st.randoms(use_true_random=False)
 

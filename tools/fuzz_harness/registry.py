@@ -81,7 +81,7 @@ HARNESSES: dict[str, Entry] = dict([
            text.generate_backdoor_line, text.check_backdoor_line, show_bytes),
     _entry("object_spec", "firmware_sim/world/objects.py parse_object_spec",
            text.generate_object_spec, text.check_object_spec, lambda c: ascii(c)),
-    _entry("slcan_frame_lines", "firmware_sim/transports/slcan_pty.py parse_frame",
+    _entry("slcan_frame_lines", "firmware_sim/transports/slcan_codec.py parse_frame",
            slcan.generate_frame_line, slcan.check_frame_line, lambda c: ascii(c)),
     _entry("slcan_adapter", "firmware_sim/transports/slcan_pty.py SlcanPtyAdapter on its pty "
            "(command lines, device bus listening)", slcan.generate_adapter_lines,

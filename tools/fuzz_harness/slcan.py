@@ -21,7 +21,8 @@ from typing import Any
 
 import can
 
-from firmware_sim.transports.slcan_pty import SlcanPtyAdapter, parse_frame
+from firmware_sim.transports.slcan_codec import parse_frame
+from firmware_sim.transports.slcan_pty import SlcanPtyAdapter
 from fuzz_harness.common import Report, exception_text
 
 _HEX = "0123456789ABCDEFabcdef"
