@@ -1,5 +1,6 @@
 """The 3-RRS sequence against the simulated world in lock-step (deterministic): the rotation
-reaches the object, the release-regrasp-rotate cycle keeps it, and the world's socket op.
+reaches the object, and the world's socket op (the release-regrasp-rotate cycles:
+``test_srrs_regrasp_lockstep.py``).
 
 Lock-step (:mod:`lockstep`): the real ``SrrsHand`` over the pty, the real
 ``SrrsSupervisor``, the world on a stepped clock. Ground truth: simulator only.
@@ -86,41 +87,6 @@ def test_a_turn_about_z_is_planned_in_the_cycles_the_grasp_can_transmit(srrs: Lo
     assert x["cycles"] == 1, x   # about x the grasp carries it in one
     with pytest.raises(RequestError, match="max_cycles"):
         srrs.supervisor.request("rotate", {"axis": [0, 0, 1], "angle_deg": 60.0})
-
-
-def test_a_large_rotation_runs_release_regrasp_cycles_and_keeps_the_object(
-        srrs: Lockstep) -> None:
-    """The light-bulb task: 5° about z in the cycles the grasp allows; the socket (backdoor
-    ``catch``) holds the object while the hand reopens. Every cycle is release -> regrasp
-    -> settle -> check -> rotate; the object is never dropped, and the rotation ends either
-    complete or with the report of a regrasp that landed off the plan (regrasp_tolerance_rad
-    0.05): the socket lets go of the regrasped object with a jolt of a few tenths of a
-    degree about z, and about z the grasp is soft; the supervisor reports it and holds."""
-    r0 = _held(srrs)
-    reply = srrs.supervisor.request("rotate", {"axis": [0, 0, 1], "angle_deg": 5.0})
-    assert reply["cycles"] >= 2
-    srrs.run_until(lambda: srrs.state() == "rotating", 2.0)
-    seen: list[str] = []
-    end = srrs.t_s + 30.0
-    while srrs.t_s < end:
-        srrs.step()
-        state = srrs.state()
-        if not seen or seen[-1] != state:
-            seen.append(state)
-            if state == "regrasp_opening":
-                assert srrs.sim.backdoor.call("world.catch")["phase"] == "placed"
-        if state == "holding" and srrs.supervisor.task is None:
-            break
-        assert srrs.truth()["object"]["phase"] != "dropped", seen
-    assert srrs.state() == "holding", (seen, srrs.supervisor.status()["status"])
-    cycle = ["rotating", "regrasp_opening", "closing", "checking"]
-    assert any(seen[i:i + 4] == cycle for i in range(len(seen))), seen
-    truth = srrs.truth()
-    assert truth["object"]["phase"] == "released" and len(truth["contacts"]) == 3
-    outcome = srrs.supervisor.outcome
-    assert f"rotated 5.0° in {reply['cycles']} cycle(s)" in outcome or (
-        "rotation stopped after" in outcome and "the regrasp landed" in outcome), outcome
-    assert np.linalg.norm(_turned(srrs, r0)) > math.radians(1.0)  # it did turn
 
 
 def test_without_the_socket_an_opened_hand_drops_the_object(srrs: Lockstep) -> None:

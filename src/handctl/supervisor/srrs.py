@@ -24,9 +24,15 @@ the palm normal the rigid IK reaches a third of the command), a cycle is halved
 until the grasp can transmit it (``srrs_plan.compliant_goals``), and the fingers
 are made to follow those angles (``srrs_track``). Between cycles the hand
 releases, re-opens and re-grasps (something, the bulb's socket, must hold the
-object meanwhile); the later cycles' plans assume the re-grasp lands at the same
-motor angles, and a re-grasp further off than ``regrasp_tolerance_rad`` ends the
-rotation with a report.
+object meanwhile). A regrasp does not land on the grasp the request was planned
+from (the socket gives, its let-go jolts the object): each one is estimated and
+checked like the first grasp, and the next cycle is planned from it for what is
+left of the rotation as the hand estimates it (``srrs_regrasp``: the cycles' and
+the regrasps' rotations from the motor angles, never the object's measured pose).
+The rotation ends when that estimate reaches the request, and stops with the
+reason, holding the object, when a regrasp fails its check, no rotation fits the
+grasp found, the regrasps turn the object back as far as the cycles turn it, or
+after ``max_cycles``.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ from statemachine import StateChart
 
 from handctl.actuator import Setpoint
 from handctl.hands.srrs_model import SrrsModel
+from handctl.supervisor.checks import StagedCheck
 from handctl.supervisor.params import FaultParams
 from handctl.supervisor.phases import HandSpec, guard
 from handctl.supervisor.requests import RequestError
@@ -51,6 +58,7 @@ from handctl.supervisor.srrs_plan import (
     SrrsHeld,
     grasp_check,
 )
+from handctl.supervisor.srrs_regrasp import RotationProgress
 from handctl.supervisor.srrs_rotating import RotatingPhase
 from handctl.supervisor.srrs_track import CycleTracker
 
@@ -91,6 +99,12 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
         self.orientation = np.eye(3)
         #: a compliant rotation cycle's finger tracking (srrs_track)
         self.tracker = CycleTracker()
+        #: a rotate request's progress as the hand estimates it (srrs_regrasp)
+        self.progress_: RotationProgress | None = None
+        self.rotation_more = False
+        self.cycle_theta0 = np.zeros(3)
+        self.cycle_orientation = np.eye(3)
+        self.next_cycle: StagedCheck | None = None
 
     # -- requests -----------------------------------------------------------------------------
     def plan_grasp(self, values: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
@@ -106,6 +120,7 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
         self.mass_hint, self.current_a = plan
         self.held, self.task, self.outcome = None, None, ""
         self.rotated_rad = 0.0
+        self.progress_ = None
 
     # -- setpoints ---------------------------------------------------------------------------
     def _fingers(self, goals: np.ndarray, current_a: float) -> dict[str, Setpoint]:
@@ -207,11 +222,13 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
         check = grasp_check(self.model, grasp, self.current_a, mass, self.params)
         self.held = SrrsHeld(contact, goal, grasp, mass, check)
         self.orientation = np.eye(3)
+        self.next_cycle = None
 
     def act_checking(self) -> dict[str, Setpoint]:
         assert self.held is not None
         if self.in_phase_s() > 0.0:  # one test per cycle, none in the entry cycle
             self.held.check.advance(self.worker)
+            self.regrasp_step()     # after a regrasp: the next cycle from this grasp
         return self._squeeze()
 
     @guard
@@ -232,15 +249,14 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
 
     @guard
     def rotation_pending(self) -> tuple[bool, dict[str, Any]]:
-        t = self.task
         settled = self.in_phase_s() >= self.params.regrasp_settle_s
-        return (t is not None and self.cycle_index < t.cycles and settled), {
-            "cycle": self.cycle_index, "settled": settled}
+        return (settled and self.next_cycle_ready), {
+            "cycle": self.cycle_index, "settled": settled,
+            **({"progress": self.progress_.as_dict()} if self.progress_ else {})}
 
     @guard
     def no_rotation_pending(self) -> tuple[bool, dict[str, Any]]:
-        t = self.task
-        return (t is None or self.cycle_index >= t.cycles), {"cycle": self.cycle_index}
+        return self.task is None, {"cycle": self.cycle_index}
 
     def resume_checking(self) -> None:
         """After a hold: keep the grasp found before it (a read that missed a finger in
@@ -307,7 +323,7 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
     def enter_safe(self) -> None:
         if self.task is not None:
             self.outcome = (f"rotation abandoned after {math.degrees(self.rotated_rad):.1f}° "
-                            "(safe state)")
+                            "(estimated; safe state)")
         self.task = None
 
     # -- resume, status ---------------------------------------------------------------------
@@ -325,9 +341,9 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
         if self.state in ("holding", "checking", "rotating") and self.held is not None:
             text = self.held.check.summary()
             if self.task is not None:
-                text += (f"; cycle {self.cycle_index + 1} of {self.task.cycles}, rotated "
+                text += (f"; cycle {self.cycle_index + 1} of ~{self.task.cycles}, rotated "
                          f"{math.degrees(self.rotated_rad):.1f}° of "
-                         f"{math.degrees(self.task.total_rad):.1f}° (open loop)")
+                         f"{math.degrees(self.task.total_rad):.1f}° (estimated, open loop)")
             return text
         return self.outcome
 
@@ -342,4 +358,6 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
             out["rotation"] = {"cycle": self.cycle_index, "cycles": self.task.cycles,
                                "step": self.step_index,
                                "target_deg": math.degrees(self.task.total_rad)}
+        if self.progress_ is not None:
+            out["rotation_estimate"] = self.progress_.as_dict()
         return out

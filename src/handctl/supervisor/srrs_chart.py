@@ -83,8 +83,10 @@ class SrrsParams:
     max_cycle_deg: float = 20.0
     #: most regrasp cycles one rotate request may need
     max_cycles: int = 12
-    #: a regrasp landing further than this from the planned grasp angles stops the rotation
-    regrasp_tolerance_rad: float = 0.05
+    #: a large rotation is done once the hand's estimate of it (srrs_regrasp: the cycles'
+    #: and the regrasps' rotations from the motor angles) is within this of the request;
+    #: a quarter of a rotation step: a further cycle for less would cost a whole regrasp
+    finish_tolerance_rad: float = math.radians(0.25)
     #: the setpoint never runs further than this ahead of the measured fingers
     max_lead_rad: float = 0.1
     #: phase timeouts: pre-shape, closing, checking, opening (release and regrasp)

@@ -2,9 +2,10 @@
 
 Runs in the requesting thread, never in a control cycle: one
 ``plan_rotation`` of a 20° cycle is tens of milliseconds. The first cycle
-starts from the present orientation and motor angles; the later cycles start
-from a fresh grasp, planned from the present grasp's motor angles (the
-re-grasp is expected to land there; the sequence checks it does).
+starts from the present orientation and motor angles. The later cycles of
+:func:`plan_task` are a preview from the present grasp (how many cycles, refused
+beyond ``max_cycles``); each is planned again after its regrasp, from the grasp
+the regrasp found (:mod:`.srrs_regrasp`, ``RotatingPhase.regrasp_step``).
 """
 
 from __future__ import annotations
@@ -81,6 +82,9 @@ class RotationTask:
     #: per cycle: (k+1, 3) goal increments from the cycle's start goals (the compliant
     #: grasp's statics); empty: the rigid IK's paths are the goals (no compliance known)
     goals: tuple[np.ndarray, ...] = ()
+    #: the request's largest rotation per cycle (the cycles after a regrasp are planned
+    #: with it from the grasp the regrasp found), rad
+    cycle_max_rad: float = math.inf
 
     @property
     def cycles(self) -> int:
@@ -201,7 +205,7 @@ def plan_task(model: SrrsModel, hand: HandSpec, params: SrrsParams, grasp: SrrsG
     compliant = tuple(g for g in goals if g is not None)
     return RotationTask(axis, total_rad, tuple(segments), tuple(paths),
                         np.asarray(grasp.theta1_grasp_rad, dtype=float).copy(),
-                        compliant if len(compliant) == len(goals) else ())
+                        compliant if len(compliant) == len(goals) else (), cycle_max_rad)
 
 
 class SegmentEnd:

@@ -9,6 +9,7 @@ the cycle's path and reports when the cycle has ended.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import TYPE_CHECKING, Any
 
@@ -16,11 +17,13 @@ import numpy as np
 
 from handctl.actuator import Joint, Setpoint
 from handctl.hands.srrs_model import SrrsModel
+from handctl.supervisor.checks import StagedCheck
 from handctl.supervisor.phases import HandSpec, guard
 from handctl.supervisor.requests import RequestError
 from handctl.supervisor.signals import Debounce
 from handctl.supervisor.srrs_chart import FINGERS, SrrsParams
-from handctl.supervisor.srrs_plan import RotationTask, SegmentEnd, SrrsHeld, plan_task
+from handctl.supervisor.srrs_plan import RotationTask, SegmentEnd, SrrsHeld, fit_cycle, plan_task
+from handctl.supervisor.srrs_regrasp import RotationProgress, estimated_turn
 from handctl.supervisor.srrs_track import CycleTracker
 
 
@@ -44,6 +47,15 @@ class RotatingPhase:
     rotated_rad: float
     orientation: np.ndarray
     tracker: CycleTracker
+    progress_: RotationProgress | None
+    #: the cycle that just ended leaves more to do (a regrasp follows)
+    rotation_more: bool
+    #: θ1 and orientation (since the grasp) the present cycle started from
+    cycle_theta0: np.ndarray
+    cycle_orientation: np.ndarray
+    #: after a regrasp: the next cycle's plan from the grasp found (None: not started)
+    next_cycle: StagedCheck | None
+    worker: Any
     slip_watch: Debounce
     current_a: float
     t_s: float
@@ -96,6 +108,7 @@ class RotatingPhase:
                 self._wait("rotate", f"the grip settles ({settle:g} s in holding)")
                 return
             self.task, self.cycle_index, self.rotated_rad = task, 0, 0.0
+            self.progress_ = RotationProgress(axis, total)
             self.fire("rotate", {"axis": axis.tolist(), "angle_deg": math.degrees(total),
                                  "cycles": task.cycles}, "rotate requested")
         regrasp = ({"regrasps": f"the hand opens {task.cycles - 1} time(s) between cycles: "
@@ -112,6 +125,7 @@ class RotatingPhase:
     # -- the rotating phase ----------------------------------------------------------------
     def enter_rotating(self) -> None:
         self.slip_watch.reset()
+        self.next_cycle = None
         self.step_index, self.segment_complete = 0, False
         self.segment_end.reset()
         t, held = self.task, self.held
@@ -125,13 +139,10 @@ class RotatingPhase:
             self.tracker.start(self.t_s, self.model.theta(self._positions()),
                                np.where(np.isfinite(cur), cur, self.current_a),
                                self._amps_per_rad())
-        if self.cycle_index > 0 and float(np.max(np.abs(self.offset_rad))) > \
-                self.params.regrasp_tolerance_rad:
-            self.outcome = (f"rotation stopped after {self.cycle_index} of {t.cycles} cycles "
-                            f"({math.degrees(self.rotated_rad):.1f}°): the regrasp landed "
-                            f"{float(np.max(np.abs(self.offset_rad))):.3f} rad from the "
-                            f"planned grasp; request rotate again")
-            self.task = None
+        self.cycle_theta0 = self.model.theta(self._positions())
+        self.cycle_orientation = self.orientation.copy() if self.cycle_index == 0 else np.eye(3)
+        if self.progress_ is not None:
+            self.progress_.remaining_at_start.append(abs(self.progress_.remaining_rad))
 
     def resume_rotating(self) -> None:
         self.carry(self.slip_watch)
@@ -185,14 +196,35 @@ class RotatingPhase:
             goal = self._squeeze_goal(contact, p.rotate_squeeze_rad)
         if at_end and self.held is not None:
             self.segment_complete = True
-            self.rotated_rad += t.segments[self.cycle_index]
-            self.cycle_index += 1
+            self._cycle_ended(t, here)
             self.held.contact_rad = contact.copy()
             # the rotated object is held where the IK put it (the torque-mode squeeze
             # would let the three equal torques turn it back)
             self.held.goal_rad = goal
             self.held.current_a = max(self.current_a, p.rotate_current_a)
         return self._fingers(goal, max(self.current_a, p.rotate_current_a))
+
+    def _cycle_ended(self, t: RotationTask, here: np.ndarray) -> None:
+        """Book the cycle just ended (its rotation as the motors give it) and decide
+        whether a regrasp follows: not once the estimate has reached the request, nor
+        after ``max_cycles``."""
+        commanded = t.segments[self.cycle_index]
+        held, prog = self.held, self.progress_
+        assert held is not None
+        turn = estimated_turn(self.model, held.grasp, self.cycle_orientation,
+                              self.cycle_theta0, here)
+        if prog is not None:
+            prog.add("cycle", commanded, turn)
+            self.rotated_rad = prog.rotated_rad
+        else:
+            self.rotated_rad += commanded
+        self.cycle_index += 1
+        done = prog.done(self.params.finish_tolerance_rad) if prog is not None else \
+            self.cycle_index >= t.cycles
+        self.rotation_more = not done and self.cycle_index < self.params.max_cycles
+        if not done and not self.rotation_more and prog is not None:
+            self.outcome = (f"rotation stopped after max_cycles {self.params.max_cycles}: "
+                            f"{prog.summary()}; request rotate again")
 
     def _amps_per_rad(self) -> float:
         """The servos' position gain, A/rad (from the profile's grasp compliance)."""
@@ -203,18 +235,122 @@ class RotatingPhase:
     @guard
     def segment_done_more_left(self) -> tuple[bool, dict[str, Any]]:
         t = self.task
-        ok = self.segment_complete and t is not None and self.cycle_index < t.cycles
+        ok = self.segment_complete and t is not None and self.rotation_more
         return ok, {"cycle": self.cycle_index, "rotated_deg": math.degrees(self.rotated_rad)}
 
     @guard
     def last_segment_done(self) -> tuple[bool, dict[str, Any]]:
         t = self.task
-        ok = t is None or (self.segment_complete and self.cycle_index >= t.cycles)
+        ok = t is None or (self.segment_complete and not self.rotation_more)
         if ok and t is not None:
-            self.outcome = (f"rotated {math.degrees(self.rotated_rad):.1f}° in {t.cycles} "
-                            "cycle(s), open loop (commanded, not measured)")
+            if not self.outcome.startswith("rotation stopped"):
+                self.outcome = self.rotation_report()
             if self.segment_end.short_rad > 0.0:
                 self.outcome += (f"; the fingers ended {self.segment_end.short_rad:.3f} rad "
                                  "from the planned angles")
             self.task = None
         return ok, {"rotated_deg": math.degrees(self.rotated_rad)}
+
+    def rotation_report(self) -> str:
+        """The outcome of a rotation that reached its angle (the hand's estimate)."""
+        prog = self.progress_
+        if prog is None or (prog.cycles <= 1 and not prog.part("regrasp")):
+            return (f"rotated {math.degrees(self.rotated_rad):.1f}° in "
+                    f"{self.cycle_index} cycle(s), open loop (commanded, not measured)")
+        return (f"rotated {math.degrees(self.rotated_rad):.1f}° in {prog.cycles} cycle(s), "
+                f"open loop: {prog.summary()} (from the motor angles, not measured)")
+
+    # -- after a regrasp (the checking phase) ------------------------------------------------
+    def regrasp_step(self) -> None:
+        """In checking after a regrasp, once the grasp has passed its check and settled
+        (``regrasp_settle_s``: the socket has let go): book the object's turn since the
+        contact (the squeeze, the let-go), then plan the next cycle from the grasp found
+        — one cycle of what is left, on the worker — or end the rotation: reached, not
+        progressing, or no rotation fits this grasp (the reason in the outcome)."""
+        t, held, prog = self.task, self.held, self.progress_
+        if t is None or held is None or self.cycle_index == 0:
+            return
+        if self.next_cycle is None:
+            if not (held.check.done and held.check.passed) or \
+                    self.in_phase_s() < self.params.regrasp_settle_s:
+                return
+            turn = estimated_turn(self.model, held.grasp, np.eye(3),
+                                  self.model.theta(held.contact_rad),
+                                  self.model.theta(self._positions()))
+            self._hold_here(held)
+            if prog is None:
+                remaining = float(sum(t.segments[self.cycle_index:]))
+            else:
+                prog.add("regrasp", 0.0, turn)
+                self.rotated_rad = prog.rotated_rad
+                if prog.done(self.params.finish_tolerance_rad):
+                    self._end_rotation(self.rotation_report())
+                    return
+                if prog.stalled():
+                    self._end_rotation(
+                        f"rotation stopped after {self.cycle_index} cycle(s): the regrasps "
+                        f"turn the object back as far as a cycle turns it ({prog.summary()})")
+                    return
+                remaining = prog.remaining_rad
+            self.next_cycle = StagedCheck([("plan_cycle", lambda: self._plan_next(remaining))])
+        self.next_cycle.advance(self.worker)
+        if not self.next_cycle.done:
+            return
+        ok, value = self.next_cycle.results.get("plan_cycle", (False, None))
+        if not (ok and self.next_cycle.passed):
+            self._end_rotation(f"rotation stopped after {self.cycle_index} cycle(s): "
+                               f"{self.next_cycle.error or value}")
+            return
+        k = self.cycle_index
+        angle, path, goals, later = value
+        seg = math.copysign(angle, remaining)
+        self.task = dataclasses.replace(
+            t, segments=t.segments[:k] + (seg,) * (1 + later),
+            paths=t.paths[:k] + (path,) * (1 + later),
+            goals=(t.goals[:k] + (goals,) * (1 + later)) if goals is not None else (),
+            grasp_theta=np.asarray(held.grasp.theta1_grasp_rad, dtype=float).copy())
+
+    def _plan_next(self, remaining_rad: float) -> tuple[bool, Any]:
+        """One cycle of ``remaining_rad`` about the task's axis from the regrasp's grasp
+        (runs on the worker): (angle, θ1 path, goal increments, cycles left after it)."""
+        t, held = self.task, self.held
+        assert t is not None and held is not None
+        sign = math.copysign(1.0, remaining_rad)
+        want = min(t.cycle_max_rad, abs(remaining_rad))
+        angle, path, goals = fit_cycle(self.model, self.hand, self.params, held.grasp, t.axis,
+                                       sign, want, np.eye(3),
+                                       np.asarray(held.grasp.theta1_grasp_rad, dtype=float),
+                                       self.current_a, mass_kg=held.mass_kg)
+        later = max(0, math.ceil((abs(remaining_rad) - angle) / angle - 1e-9))
+        return True, (angle, path, goals, later)
+
+    def _hold_here(self, held: SrrsHeld) -> None:
+        """Hold the regrasped object where it is in the position loop (bumpless: goals that
+        ask for the current each finger presses with; limit ``rotate_current_a``). Why:
+        once the socket has let go, three fingers saturated at one Goal Current do not
+        set the orientation, and a regrasp lands off the object's centre (the socket
+        gave): the object rolled 8° about x within 0.3 s (lock-step) where the first,
+        centred grasp stays put. Without the servos' gain (no compliance model) the
+        squeeze is kept."""
+        if self.model.compliance is None:
+            return
+        pos = self._positions()
+        cur = np.array([self.value(f, "effort") for f in FINGERS])
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(cur))):
+            return
+        hi = np.array([self.joint[f].upper for f in FINGERS])
+        lo = np.array([self.joint[f].lower for f in FINGERS])
+        held.goal_rad = np.clip(pos + cur / self._amps_per_rad(), lo, hi)
+        held.current_a = max(self.current_a, self.params.rotate_current_a)
+
+    def _end_rotation(self, outcome: str) -> None:
+        """End a large rotation in checking: the grasp is held, the outcome says why."""
+        self.outcome = outcome
+        self.task = None
+        self.next_cycle = None
+
+    @property
+    def next_cycle_ready(self) -> bool:
+        """After a regrasp: the next cycle is planned from the grasp found."""
+        c = self.next_cycle
+        return c is not None and c.done and c.passed and self.task is not None

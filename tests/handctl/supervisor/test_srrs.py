@@ -128,15 +128,37 @@ def test_the_rotation_commands_the_open_loop_ik(rig):
     assert angle == pytest.approx(10.0, abs=0.05)   # the commanded angles realise the turn
 
 
-def test_a_regrasp_that_lands_elsewhere_stops_the_rotation(rig):
+def test_a_regrasp_that_lands_elsewhere_plans_the_next_cycle_from_there(rig):
+    """Was: a regrasp further than 0.05 rad from the planned grasp stopped the rotation
+    (the light-bulb task's regrasps always land a few hundredths off). Now the next cycle
+    is planned from the grasp the regrasp found, for what is left of the rotation."""
     sup, feed, plant, contact = rig
     to_holding(sup, feed, plant)
     sup.request("rotate", {"axis": [0.0, 0.0, 1.0], "angle_deg": 30.0})
     feed.run(sup, 10000, plant, until=lambda: sup.state == "regrasp_opening")
     for f in FINGERS:
         contact[f] = 0.2                    # the object moved: a different grasp
+    feed.run(sup, 10000, plant, until=lambda: sup.state == "rotating")
+    assert sup.task is not None
+    assert sup.task.grasp_theta == pytest.approx(MODEL.theta([0.2, 0.2, 0.2]))
+    # the second cycle's IK path starts at the new grasp and turns what is left
+    assert sup.task.paths[1][0] == pytest.approx(MODEL.theta([0.2, 0.2, 0.2]), abs=1e-9)
+    assert sup.task.segments[1] == pytest.approx(math.radians(10.0))
     feed.run(sup, 10000, plant, until=lambda: sup.state == "holding")
-    assert sup.task is None and "rotation stopped after 1 of 2 cycles" in sup.outcome
+    assert sup.task is None and "rotated 30.0° in 2 cycle(s)" in sup.outcome, sup.outcome
+    # the rigid model cannot estimate a regrasp's turn: the report says so
+    assert "1 not estimated" in sup.outcome
+
+
+def test_a_regrasp_that_fails_its_check_ends_the_rotation_with_the_reason(rig):
+    sup, feed, plant, contact = rig
+    to_holding(sup, feed, plant)
+    sup.request("rotate", {"axis": [0.0, 0.0, 1.0], "angle_deg": 30.0})
+    feed.run(sup, 10000, plant, until=lambda: sup.state == "regrasp_opening")
+    contact.update(finger1=0.6, finger2=-0.3, finger3=-0.3)   # a lopsided grasp
+    feed.run(sup, 10000, plant, until=lambda: sup.state in ("releasing", "holding"))
+    assert sup.state == "releasing", sup.status()
+    assert sup.outcome.startswith("grasp rejected") and "regrasp of cycle 2" in sup.outcome
 
 
 def test_rotate_requests_are_refused_before_anything_moves(rig):
