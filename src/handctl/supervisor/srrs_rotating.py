@@ -302,8 +302,7 @@ class RotatingPhase:
                                f"{self.next_cycle.error or value}")
             return
         k = self.cycle_index
-        angle, path, goals, later = value
-        seg = math.copysign(angle, remaining)
+        seg, path, goals, later = value   # the plan may come from the worker cycles later
         self.task = dataclasses.replace(
             t, segments=t.segments[:k] + (seg,) * (1 + later),
             paths=t.paths[:k] + (path,) * (1 + later),
@@ -312,7 +311,8 @@ class RotatingPhase:
 
     def _plan_next(self, remaining_rad: float) -> tuple[bool, Any]:
         """One cycle of ``remaining_rad`` about the task's axis from the regrasp's grasp
-        (runs on the worker): (angle, θ1 path, goal increments, cycles left after it)."""
+        (runs on the worker): (signed angle, θ1 path, goal increments, cycles left after
+        it)."""
         t, held = self.task, self.held
         assert t is not None and held is not None
         sign = math.copysign(1.0, remaining_rad)
@@ -322,7 +322,7 @@ class RotatingPhase:
                                        np.asarray(held.grasp.theta1_grasp_rad, dtype=float),
                                        self.current_a, mass_kg=held.mass_kg)
         later = max(0, math.ceil((abs(remaining_rad) - angle) / angle - 1e-9))
-        return True, (angle, path, goals, later)
+        return True, (sign * angle, path, goals, later)
 
     def _hold_here(self, held: SrrsHeld) -> None:
         """Hold the regrasped object where it is in the position loop (bumpless: goals that

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -128,11 +129,17 @@ def test_the_rotation_commands_the_open_loop_ik(rig):
     assert angle == pytest.approx(10.0, abs=0.05)   # the commanded angles realise the turn
 
 
-def test_a_regrasp_that_lands_elsewhere_plans_the_next_cycle_from_there(rig):
+@pytest.mark.parametrize("worker", [False, True], ids=["in-step", "worker"])
+def test_a_regrasp_that_lands_elsewhere_plans_the_next_cycle_from_there(rig, worker):
     """Was: a regrasp further than 0.05 rad from the planned grasp stopped the rotation
     (the light-bulb task's regrasps always land a few hundredths off). Now the next cycle
-    is planned from the grasp the regrasp found, for what is left of the rotation."""
+    is planned from the grasp the regrasp found, for what is left of the rotation — also
+    on the daemon's worker, whose plan arrives in a later cycle (that path once raised
+    UnboundLocalError through the daemon)."""
     sup, feed, plant, contact = rig
+    if worker:
+        pool = ThreadPoolExecutor(1)
+        sup.use_worker(pool)
     to_holding(sup, feed, plant)
     sup.request("rotate", {"axis": [0.0, 0.0, 1.0], "angle_deg": 30.0})
     feed.run(sup, 10000, plant, until=lambda: sup.state == "regrasp_opening")
@@ -148,6 +155,8 @@ def test_a_regrasp_that_lands_elsewhere_plans_the_next_cycle_from_there(rig):
     assert sup.task is None and "rotated 30.0° in 2 cycle(s)" in sup.outcome, sup.outcome
     # the rigid model cannot estimate a regrasp's turn: the report says so
     assert "1 not estimated" in sup.outcome
+    if worker:
+        pool.shutdown()
 
 
 def test_a_regrasp_that_fails_its_check_ends_the_rotation_with_the_reason(rig):
