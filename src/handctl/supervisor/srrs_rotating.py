@@ -112,7 +112,9 @@ class RotatingPhase:
             self.fire("rotate", {"axis": axis.tolist(), "angle_deg": math.degrees(total),
                                  "cycles": task.cycles}, "rotate requested")
         regrasp = ({"regrasps": f"the hand opens {task.cycles - 1} time(s) between cycles: "
-                               "the object must be held meanwhile (a socket)"}
+                               "the object must be held meanwhile (a socket); each cycle "
+                               "after a regrasp is planned again from the grasp found, so "
+                               "the count is a preview"}
                    if task.cycles > 1 else {})
         return apply, {"cycles": task.cycles, **regrasp,
                        "cycle_deg": [math.degrees(s) for s in segments],

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor, Future
 
 import numpy as np
 import pytest
@@ -129,6 +129,24 @@ def test_the_rotation_commands_the_open_loop_ik(rig):
     assert angle == pytest.approx(10.0, abs=0.05)   # the commanded angles realise the turn
 
 
+class NextCycle(Executor):
+    """A worker whose jobs finish between two cycles (deterministic: the daemon's thread,
+    whose results arrive cycles after they were submitted)."""
+
+    def __init__(self) -> None:
+        self.jobs: list[tuple[Future, object, tuple, dict]] = []
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
+        future: Future = Future()
+        self.jobs.append((future, fn, args, kwargs))
+        return future
+
+    def run_pending(self) -> None:
+        jobs, self.jobs = self.jobs, []
+        for future, fn, args, kwargs in jobs:
+            future.set_result(fn(*args, **kwargs))
+
+
 @pytest.mark.parametrize("worker", [False, True], ids=["in-step", "worker"])
 def test_a_regrasp_that_lands_elsewhere_plans_the_next_cycle_from_there(rig, worker):
     """Was: a regrasp further than 0.05 rad from the planned grasp stopped the rotation
@@ -136,10 +154,15 @@ def test_a_regrasp_that_lands_elsewhere_plans_the_next_cycle_from_there(rig, wor
     is planned from the grasp the regrasp found, for what is left of the rotation — also
     on the daemon's worker, whose plan arrives in a later cycle (that path once raised
     UnboundLocalError through the daemon)."""
-    sup, feed, plant, contact = rig
+    sup, feed, step_plant, contact = rig
+    plant = step_plant
     if worker:
-        pool = ThreadPoolExecutor(1)
+        pool = NextCycle()
         sup.use_worker(pool)
+
+        def plant(d):
+            step_plant(d)
+            pool.run_pending()      # what was submitted this cycle is done by the next
     to_holding(sup, feed, plant)
     sup.request("rotate", {"axis": [0.0, 0.0, 1.0], "angle_deg": 30.0})
     feed.run(sup, 10000, plant, until=lambda: sup.state == "regrasp_opening")
@@ -155,8 +178,6 @@ def test_a_regrasp_that_lands_elsewhere_plans_the_next_cycle_from_there(rig, wor
     assert sup.task is None and "rotated 30.0° in 2 cycle(s)" in sup.outcome, sup.outcome
     # the rigid model cannot estimate a regrasp's turn: the report says so
     assert "1 not estimated" in sup.outcome
-    if worker:
-        pool.shutdown()
 
 
 def test_a_regrasp_that_fails_its_check_ends_the_rotation_with_the_reason(rig):
