@@ -330,10 +330,9 @@ class RotatingPhase:
         """Hold the regrasped object where it is in the position loop (bumpless: goals that
         ask for the current each finger presses with; limit ``rotate_current_a``). Why:
         once the socket has let go, three fingers saturated at one Goal Current do not
-        set the orientation, and a regrasp lands off the object's centre (the socket
-        gave): the object rolled 8° about x within 0.3 s (lock-step) where the first,
-        centred grasp stays put. Without the servos' gain (no compliance model) the
-        squeeze is kept."""
+        set the orientation: with the rotation stopped after a regrasp the object rolled
+        8° about x within 0.3 s (lock-step). Without the servos' gain (no compliance
+        model) the squeeze is kept."""
         if self.model.compliance is None:
             return
         pos = self._positions()
