@@ -142,3 +142,17 @@ def test_a_tracked_rotation_leads_the_fingers_along_its_own_goals(srrs: Lockstep
     srrs.run_until(lambda: srrs.state() != "rotating", 5.0)
     assert srrs.state() == "holding", srrs.supervisor.status()["status"]
     assert "rotated 10.0° in 1 cycle(s), open loop" in srrs.supervisor.outcome
+
+
+def test_a_held_object_stays_where_the_operator_let_go_of_it(srrs: Lockstep) -> None:
+    """Was: held by three fingers at one Goal Current (current mode), the object rolled
+    6° about x and -3.7° about z in the 0.5 s after the settle (the torques balance
+    wherever it turns); once the operator has let go it is now held where it is in the
+    position loop. Measured from the let-go to 1.5 s later: 2.1° (the settling while
+    the support fades, in current mode until the 0.6 s settle is over), 8.0° before;
+    the bound lies between the two."""
+    r0 = _held(srrs)
+    for _ in range(300):   # 1.5 s of holding, nothing requested
+        srrs.step()
+    assert srrs.state() == "holding", srrs.supervisor.status()["status"]
+    assert math.degrees(float(np.linalg.norm(_turned(srrs, r0)))) < 4.0

@@ -271,6 +271,14 @@ class SrrsSupervisor(RotatingPhase, SequenceSupervisor[SrrsParams]):
         self.carry(self.slip_watch)
 
     def act_holding(self) -> dict[str, Setpoint]:
+        held = self.held
+        if held is not None and held.current_a is None and \
+                self.in_phase_s() >= self.params.regrasp_settle_s:
+            # once the holder has let go, hold the object where it is in the position
+            # loop: three fingers at one Goal Current do not set its orientation (held so,
+            # the first grasp's object rolled 6° about x and -3.7° about z within 0.5 s;
+            # held here 0.8° and -0.8°, lock-step)
+            self._hold_here(held)
         return self._squeeze()
 
     @guard
