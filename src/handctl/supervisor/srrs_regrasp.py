@@ -67,6 +67,9 @@ class RotationProgress:
 
     #: regrasps whose turn could not be estimated (no compliance model): taken as none
     unestimated: int = 0
+    #: the request was planned in more than one grasp (a socket holds the object while
+    #: the hand reopens); False: its one cycle ends it, whatever the estimate says
+    regrasps: bool = True
 
     def add(self, what: str, commanded_rad: float, rotvec: np.ndarray | None) -> None:
         """A finished cycle (``what="cycle"``) or regrasp (``"regrasp"``, commanded 0);

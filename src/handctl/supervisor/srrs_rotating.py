@@ -108,7 +108,9 @@ class RotatingPhase:
                 self._wait("rotate", f"the grip settles ({settle:g} s in holding)")
                 return
             self.task, self.cycle_index, self.rotated_rad = task, 0, 0.0
-            self.progress_ = RotationProgress(axis, total)
+            # a rotation planned in one grasp never opens the hand: its reply did not ask
+            # for a socket, and without one an opened hand drops the object
+            self.progress_ = RotationProgress(axis, total, regrasps=task.cycles > 1)
             self.fire("rotate", {"axis": axis.tolist(), "angle_deg": math.degrees(total),
                                  "cycles": task.cycles}, "rotate requested")
         regrasp = ({"regrasps": f"the hand opens {task.cycles - 1} time(s) between cycles: "
@@ -221,10 +223,12 @@ class RotatingPhase:
         else:
             self.rotated_rad += commanded
         self.cycle_index += 1
-        done = prog.done(self.params.finish_tolerance_rad) if prog is not None else \
-            self.cycle_index >= t.cycles
+        if prog is None or not prog.regrasps:
+            self.rotation_more = self.cycle_index < t.cycles
+            return
+        done = prog.done(self.params.finish_tolerance_rad)
         self.rotation_more = not done and self.cycle_index < self.params.max_cycles
-        if not done and not self.rotation_more and prog is not None:
+        if not done and not self.rotation_more:
             self.outcome = (f"rotation stopped after max_cycles {self.params.max_cycles}: "
                             f"{prog.summary()}; request rotate again")
 
@@ -245,7 +249,8 @@ class RotatingPhase:
         t = self.task
         ok = t is None or (self.segment_complete and not self.rotation_more)
         if ok and t is not None:
-            if not self.outcome.startswith("rotation stopped"):
+            prog = self.progress_
+            if prog is None or not prog.regrasps or prog.done(self.params.finish_tolerance_rad):
                 self.outcome = self.rotation_report()
             if self.segment_end.short_rad > 0.0:
                 self.outcome += (f"; the fingers ended {self.segment_end.short_rad:.3f} rad "
@@ -258,7 +263,8 @@ class RotatingPhase:
         prog = self.progress_
         if prog is None or (prog.cycles <= 1 and not prog.part("regrasp")):
             return (f"rotated {math.degrees(self.rotated_rad):.1f}° in "
-                    f"{self.cycle_index} cycle(s), open loop (commanded, not measured)")
+                    f"{self.cycle_index} cycle(s), open loop (from the motor angles, not "
+                    "measured)")
         return (f"rotated {math.degrees(self.rotated_rad):.1f}° in {prog.cycles} cycle(s), "
                 f"open loop: {prog.summary()} (from the motor angles, not measured)")
 

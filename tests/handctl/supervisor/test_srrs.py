@@ -300,3 +300,20 @@ def test_a_hold_during_the_check_resumes_with_the_grasp_found_before_it(rig):
     feed.position[k], feed.faults = saved, []
     feed.run(sup, 400, plant, until=lambda: sup.state == "holding")
     assert sup.state == "holding", sup.status()["reason"]
+
+
+def test_a_rotation_planned_in_one_grasp_never_opens_the_hand(rig, monkeypatch):
+    """Its reply asked for no socket: even if the fingers' estimate falls short of the
+    request (a cycle that ended short), the hand holds instead of regrasping for the
+    rest (without a socket an opened hand drops the object)."""
+    import handctl.supervisor.srrs_rotating as rotating
+
+    sup, feed, plant, _ = rig
+    to_holding(sup, feed, plant)
+    monkeypatch.setattr(rotating, "estimated_turn", lambda *a: np.radians([5.0, 0.0, 0.0]))
+    reply = sup.request("rotate", {"axis": [1.0, 0.0, 0.0], "angle_deg": 10.0})
+    assert reply["cycles"] == 1 and "regrasps" not in reply
+    feed.run(sup, 5000, plant, until=lambda: sup.state == "holding"
+             and ("rotating", "holding") in edges(feed))
+    assert ("rotating", "regrasp_opening") not in edges(feed)
+    assert sup.task is None and "rotated 5.0° in 1 cycle(s)" in sup.outcome, sup.outcome
