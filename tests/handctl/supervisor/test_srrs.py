@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import Executor, Future
 
 import numpy as np
 import pytest
@@ -128,15 +129,66 @@ def test_the_rotation_commands_the_open_loop_ik(rig):
     assert angle == pytest.approx(10.0, abs=0.05)   # the commanded angles realise the turn
 
 
-def test_a_regrasp_that_lands_elsewhere_stops_the_rotation(rig):
-    sup, feed, plant, contact = rig
+class NextCycle(Executor):
+    """A worker whose jobs finish between two cycles (deterministic: the daemon's thread,
+    whose results arrive cycles after they were submitted)."""
+
+    def __init__(self) -> None:
+        self.jobs: list[tuple[Future, object, tuple, dict]] = []
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
+        future: Future = Future()
+        self.jobs.append((future, fn, args, kwargs))
+        return future
+
+    def run_pending(self) -> None:
+        jobs, self.jobs = self.jobs, []
+        for future, fn, args, kwargs in jobs:
+            future.set_result(fn(*args, **kwargs))
+
+
+@pytest.mark.parametrize("worker", [False, True], ids=["in-step", "worker"])
+def test_a_regrasp_that_lands_elsewhere_plans_the_next_cycle_from_there(rig, worker):
+    """Was: a regrasp further than 0.05 rad from the planned grasp stopped the rotation
+    (the light-bulb task's regrasps always land a few hundredths off). Now the next cycle
+    is planned from the grasp the regrasp found, for what is left of the rotation — also
+    on the daemon's worker, whose plan arrives in a later cycle (that path once raised
+    UnboundLocalError through the daemon)."""
+    sup, feed, step_plant, contact = rig
+    plant = step_plant
+    if worker:
+        pool = NextCycle()
+        sup.use_worker(pool)
+
+        def plant(d):
+            step_plant(d)
+            pool.run_pending()      # what was submitted this cycle is done by the next
     to_holding(sup, feed, plant)
     sup.request("rotate", {"axis": [0.0, 0.0, 1.0], "angle_deg": 30.0})
     feed.run(sup, 10000, plant, until=lambda: sup.state == "regrasp_opening")
     for f in FINGERS:
         contact[f] = 0.2                    # the object moved: a different grasp
+    feed.run(sup, 10000, plant, until=lambda: sup.state == "rotating")
+    assert sup.task is not None
+    assert sup.task.grasp_theta == pytest.approx(MODEL.theta([0.2, 0.2, 0.2]))
+    # the second cycle's IK path starts at the new grasp and turns what is left
+    assert sup.task.paths[1][0] == pytest.approx(MODEL.theta([0.2, 0.2, 0.2]), abs=1e-9)
+    assert sup.task.segments[1] == pytest.approx(math.radians(10.0))
     feed.run(sup, 10000, plant, until=lambda: sup.state == "holding")
-    assert sup.task is None and "rotation stopped after 1 of 2 cycles" in sup.outcome
+    assert sup.task is None and "rotated 30.0° in 2 cycle(s)" in sup.outcome, sup.outcome
+    # the rigid model cannot estimate a regrasp's turn: the report says so
+    assert "1 not estimated" in sup.outcome
+
+
+def test_a_regrasp_that_fails_its_check_ends_the_rotation_with_the_reason(rig):
+    sup, feed, plant, contact = rig
+    to_holding(sup, feed, plant)
+    sup.request("rotate", {"axis": [0.0, 0.0, 1.0], "angle_deg": 30.0})
+    feed.run(sup, 10000, plant, until=lambda: sup.state == "regrasp_opening")
+    contact.update(finger1=0.6, finger2=-0.3, finger3=-0.3)   # a lopsided grasp
+    feed.run(sup, 10000, plant, until=lambda: sup.state in ("releasing", "holding"))
+    assert sup.state == "releasing", sup.status()
+    assert sup.outcome.startswith("grasp rejected") and "regrasp of cycle 2" in sup.outcome
 
 
 def test_rotate_requests_are_refused_before_anything_moves(rig):
@@ -248,3 +300,20 @@ def test_a_hold_during_the_check_resumes_with_the_grasp_found_before_it(rig):
     feed.position[k], feed.faults = saved, []
     feed.run(sup, 400, plant, until=lambda: sup.state == "holding")
     assert sup.state == "holding", sup.status()["reason"]
+
+
+def test_a_rotation_planned_in_one_grasp_never_opens_the_hand(rig, monkeypatch):
+    """Its reply asked for no socket: even if the fingers' estimate falls short of the
+    request (a cycle that ended short), the hand holds instead of regrasping for the
+    rest (without a socket an opened hand drops the object)."""
+    import handctl.supervisor.srrs_rotating as rotating
+
+    sup, feed, plant, _ = rig
+    to_holding(sup, feed, plant)
+    monkeypatch.setattr(rotating, "estimated_turn", lambda *a: np.radians([5.0, 0.0, 0.0]))
+    reply = sup.request("rotate", {"axis": [1.0, 0.0, 0.0], "angle_deg": 10.0})
+    assert reply["cycles"] == 1 and "regrasps" not in reply
+    feed.run(sup, 5000, plant, until=lambda: sup.state == "holding"
+             and ("rotating", "holding") in edges(feed))
+    assert ("rotating", "regrasp_opening") not in edges(feed)
+    assert sup.task is None and "rotated 5.0° in 1 cycle(s)" in sup.outcome, sup.outcome
