@@ -45,6 +45,7 @@ from handctl.supervisor.phases import HandSpec, guard
 from handctl.supervisor.sequence import SequenceSupervisor
 from handctl.supervisor.signals import Debounce
 from handctl.supervisor.tum_chart import TumChart, TumParams
+from handctl.supervisor.tum_hold import ForceHold
 from handctl.supervisor.tum_manipulating import ManipulatingPhase
 from handctl.supervisor.tum_plan import TumHeld, TumMove, check_forces
 
@@ -86,6 +87,8 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
         self.touch = [Debounce() for _ in FINGER_NAMES]
         self.in_contact = [False] * N_FINGERS
         self.slip_watch = Debounce()
+        #: the hold's dead band: drives at their force stand still (:mod:`.tum_hold`)
+        self.force_hold = ForceHold(DRIVES, p.hold_rest_band_n, p.hold_resume_band_n)
         self.held: TumHeld | None = None
         self.mass_hint: float | None = None
         self.f_min = p.min_normal_force_n
@@ -280,19 +283,22 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
 
     def enter_holding(self) -> None:
         self.slip_watch.reset()
+        self.force_hold.reset()
 
     def resume_holding(self) -> None:
         self.carry(self.slip_watch)
+        self.force_hold.reset()   # after a hold or a recovery: control to the forces again
 
     def _hold_forces(self) -> dict[str, Setpoint]:
         assert self.held is not None and self.held.piston_forces_n is not None
         f = self.held.piston_forces_n
-        err = np.abs(self._forces() - f)
+        now = self._forces()
+        err = np.abs(now - f)
         worst = int(np.nanargmax(np.where(np.isnan(err), -np.inf, err)))
-        self.sequence_warning = (f"{DRIVES[worst]} force {self._forces()[worst]:.1f} N, set "
+        self.sequence_warning = (f"{DRIVES[worst]} force {now[worst]:.1f} N, set "
                                  f"{f[worst]:.1f} N" if err[worst] > self.params.force_tolerance_n
                                  else "")
-        return {d: Setpoint(effort=float(v)) for d, v in zip(DRIVES, f, strict=True)}
+        return self.force_hold.setpoints(f, now)
 
     def act_holding(self) -> dict[str, Setpoint]:
         return self._hold_forces()

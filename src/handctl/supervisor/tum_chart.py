@@ -52,6 +52,15 @@ class TumParams:
     slip_dwell_s: float = 0.1
     #: force tracking error that warns, N
     force_tolerance_n: float = 3.0
+    #: the hold's dead band (:mod:`.tum_hold`): a drive whose force estimate is within
+    #: this of its set force stands still (rack velocity 0) ...
+    hold_rest_band_n: float = 0.3
+    #: ... until its error exceeds this, then force control again. Left running at rest
+    #: the force law hunted (stick-slip against the seal: the oil model holds F_K while
+    #: the piston sticks, so a 0.05-0.2 N error crept the rack until the piston slipped).
+    #: 0.3 N is ~3x the estimate's noise on a moving branch (0.05-0.1 N), 1 N well inside
+    #: the warning's 3 N and the stiction band's 2·F_R (3-4 N at the hold's pressures).
+    hold_resume_band_n: float = 1.0
     #: the closure margin t* must exceed this
     min_closure_margin: float = 0.01
     #: a piston is at its target within this

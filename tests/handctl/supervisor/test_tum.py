@@ -76,6 +76,15 @@ def test_grasp_pattern_of_fig_6_10(rig, limits_fn):
     for k in range(4):
         f = MODEL.cylinder_forces(k, sup.held.q[k], tips[k])
         assert forces[3 * k:3 * k + 3] == pytest.approx(f)
+    # the forces reached (this plant tracks them exactly): every drive stands still, the
+    # hold's dead band (supervisor/tum_hold.py); a drive pushed off its force by more than
+    # the resume band is force-controlled again, the others stay still
+    d = feed.step(sup, plant)
+    assert all(sp.velocity == 0.0 and sp.effort is None for sp in d.setpoints.values())
+    feed.effort[5] += 1.5 * sup.params.hold_resume_band_n
+    d = feed.step(sup, plant)
+    assert [n for n, sp in d.setpoints.items() if sp.effort is not None] == [DRIVES[5]]
+    assert d.setpoints[DRIVES[5]].effort == pytest.approx(forces[5])
     sup.request("release", {})
     feed.run(sup, 3000, plant, until=lambda: sup.state == "idle")
     assert edges(feed)[-3:] == [("holding", "vertical_opening"), ("vertical_opening", "opening"),
