@@ -65,12 +65,10 @@ TUM_OPEN: dict[str, str] = {
 #: (profile, test) run only with HANDCTL_PROFILES_E2E=1: they fail on the loaded machine
 #: by a bug outside these tests, named here (docs/hand_sequences.md has the runs)
 LOAD_OPEN: dict[tuple[str, str], str] = {
-    ("tum", "sequence"):
-        "tum's sequence waits for the simulated operator to let go of the object, which it "
-        "does once all 12 pistons have been still for 0.3 s; a force-controlled hold that "
-        "hunts delays that past the test's 10 s (1 of 4 runs with two CPU hogs beside it, "
-        "23:02 UTC; earlier, without real-time scheduling, 1 of 11 also dropped the object "
-        "in the move unseen: supervisor/tum*.py); run with HANDCTL_PROFILES_E2E=1",
+    # empty: tum's sequence, the last one here (its world's operator let go only once all
+    # 12 pistons had been still for 0.3 s, which the force-controlled hold delayed past the
+    # test's 10 s by hunting against the seals' stiction: 1 of 4 runs with two CPU hogs),
+    # is in the default suite since the hold's dead band (supervisor/tum_hold.py)
 }
 
 

@@ -32,6 +32,12 @@ MOVE_RANGE_MM = (-2.5, -0.2)
 #: runs: the tips do not all lag the path alike, and the runs are not bit-identical — the
 #: drive nodes and the host meet through the slcan pty's threads; the demo allows 2 mm)
 SIDEWAYS_MM = 2.0
+#: the world's operator lets go of the object once all 12 pistons have been still for
+#: 0.3 s: the hold must come to rest within this of world time after it starts. Measured
+#: 0.50-1.4 s over 30 runs with the hold's dead band (supervisor/tum_hold.py); before it,
+#: the force law hunted against the seals' stiction and the let-go came 0.5-7.9 s after
+#: the hold started (13 runs), so the tests took the support away through the backdoor.
+LET_GO_S = 2.5
 
 
 @pytest.fixture
@@ -55,24 +61,26 @@ def _grasp(rig: Lockstep) -> None:
     assert rig.state() == "holding", rig.supervisor.status()["status"]
 
 
+def _let_go(rig: Lockstep) -> None:
+    """The hold comes to rest and the world's operator lets go by itself (every piston
+    still for 0.3 s), within :data:`LET_GO_S` of the hold; then 0.3 s for the support to
+    fade (0.2 s) and the object to settle on the pads."""
+    t0 = rig.truth()["t_s"]
+    rig.run_until(lambda: not rig.truth()["object"]["supported"], LET_GO_S)
+    let_go = next(e for e in rig.truth()["events"] if e["kind"] == "let_go")
+    assert let_go["t_s"] - t0 <= LET_GO_S and rig.state() == "holding", let_go
+    for _ in range(round(0.3 / rig.period_s)):
+        rig.step()
+
+
 def test_the_grasp_pattern_holds_moves_and_releases_the_seeds_cuboid(tum: Lockstep) -> None:
     """position -> curl -> vertical closing -> check -> hold -> move 2 mm -> hold -> open,
     with the object held by all four fingertips throughout and where it was moved to."""
     _grasp(tum)
     assert tum.states[-5:] == ["positioning", "closing", "vertical_closing", "checking",
                                "holding"]
-    # the hand's support of the object ends: only the fingers hold it. The world lets
-    # go by itself once all 12 pistons are still for 0.3 s, which a force-controlled
-    # hold that hunts can delay past any bound (1 run in ~10 here, and the daemon's
-    # opt-in sequence test; docs/hand_sequences.md): take it away after 0.3 s, as the
-    # hung-drive test does, so this test judges the fingers' hold, not the let-go.
-    for _ in range(round(0.3 / tum.period_s)):
-        tum.step()
-    if tum.truth()["object"]["supported"]:
-        tum.sim.backdoor.call("world.release")
-    tum.run_until(lambda: not tum.truth()["object"]["supported"], 1.0)
-    for _ in range(round(0.3 / tum.period_s)):
-        tum.step()
+    # the hold comes to rest and the world lets go: only the fingers hold the object
+    _let_go(tum)
     before = tum.truth()
     assert _fingers(before) == {1, 2, 3, 4} and not before["object"]["dropped"]
     reply = tum.supervisor.request("move_to", {"offset_mm": MOVE_MM.tolist()})
@@ -174,15 +182,7 @@ def test_a_hung_drive_is_safe_named_and_recovered_where_it_is(tum: Lockstep,
     fresh frame, as that refused ``recover`` asked."""
     _grasp(tum)
     door = tum.sim.backdoor
-    # the fingers alone hold the object: its support is taken away now (the world lets
-    # go by itself once all pistons are still for 0.3 s; a hold that hunts can delay that
-    # past any bound: seen in 1 of ~10 lock-step runs, and in the daemon's sequence test)
-    for _ in range(round(0.3 / tum.period_s)):
-        tum.step()
-    door.call("world.release")
-    for _ in range(round(0.3 / tum.period_s)):
-        tum.step()
-    assert not tum.truth()["object"]["supported"]
+    _let_go(tum)   # the fingers alone hold the object
     before = np.array(tum.truth()["object"]["position_m"])
     door.call("fault", fault="stuck", joint="f2_middle")
     tum.read_wait_s = 0.05  # the hung node sends nothing: do not wait a second for it
