@@ -72,7 +72,11 @@ class TumParams:
     #: manipulation targets lie this far inside the object along each normal
     squeeze_m: float = 0.001
     #: after the planned duration, how long the fingers get to reach the path's end
-    manipulate_settle_s: float = 0.2
+    manipulate_settle_s: float = 1.0
+    #: a move is done once the grasp's translation measured at the fingertips (the
+    #: oil-model x_F through each finger's kinematics, the four tips' mean) is within this
+    #: of the command; the pistons' reach_tolerance_m is ~12x that at a tip (the lever)
+    lift_tolerance_m: float = 0.0002
     #: a manipulation step is sent only while the pistons are within this of it
     max_lead_m: float = 0.003
     #: phase timeouts: positioning, closing, vertical closing, checking, opening

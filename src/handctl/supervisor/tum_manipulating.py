@@ -14,6 +14,7 @@ import numpy as np
 
 from handctl.actuator import Setpoint
 from handctl.hands.tum_model import DRIVES, FINGER_NAMES, TumModel
+from handctl.kinematics.tum_finger import KinematicsError
 from handctl.supervisor.phases import HandSpec, guard
 from handctl.supervisor.requests import RequestError
 from handctl.supervisor.signals import Debounce
@@ -36,6 +37,10 @@ class ManipulatingPhase:
     move: TumMove | None
     move_base: np.ndarray
     path_index: int
+    #: the fingertips (4 x 3, m, from the estimates) when the present move started
+    move_tips0: np.ndarray | None = None
+    #: the grasp's translation the tips measure since the move started, m (None: unknown)
+    move_achieved_m: np.ndarray | None = None
     slip_watch: Debounce
 
     if TYPE_CHECKING:
@@ -80,12 +85,41 @@ class ManipulatingPhase:
         # absolute IK results): through a finger's lever (~12) a 0.1 mm error of the
         # oil-model x_F is ~1.2 mm at the tip, as much as the pads are pressed in; absolute
         # targets let go of the object (lock-step: dropped in 3 of 3 runs).
+        # The base is the path's own first step (the held tips plus the squeeze), not the
+        # held angles: relative to those, step 0 already pressed the tips squeeze_m further
+        # in, the move ended 6-14 N above the held piston forces, and the hold that followed
+        # let that squeeze go again, taking back ~0.5 mm of a 2 mm lift (lock-step). From
+        # the first step on, the steps are the grasp's translation only; the hold's forces
+        # keep pressing.
         self.move_base = np.zeros(len(DRIVES))
-        if self.held is not None:
+        self.move_tips0 = self._tips_now()
+        self.move_achieved_m = None
+        if self.move is not None:
             now = self._x()
-            held = np.concatenate([self.model.positions(*q) for q in self.held.q])
             if np.all(np.isfinite(now)):
-                self.move_base = now - held
+                self.move_base = now - self.move.positions[0]
+
+    def _tips_now(self) -> np.ndarray | None:
+        """The four fingertips (m) from the pistons' estimates, None if one is missing."""
+        x = self._x()
+        if not np.all(np.isfinite(x)):
+            return None
+        tips = []
+        try:
+            for k in range(N_FINGERS):
+                a = self.model.angles(x[3 * k:3 * k + 3])
+                tips.append(self.model.tip(k, (a.flexion_rad, a.abduction_rad, a.middle_rad)))
+        except (KinematicsError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return None   # a stroke outside the linkage's range: unknown, never a latch
+        return np.array(tips)
+
+    def _achieved(self) -> np.ndarray | None:
+        """The grasp's translation since the move started as the tips measure it, m."""
+        now = self._tips_now()
+        if now is None or self.move_tips0 is None:
+            return None
+        self.move_achieved_m = np.mean(now - self.move_tips0, axis=0)
+        return self.move_achieved_m
 
     def resume_manipulating(self) -> None:
         """After a hold: the path goes on from its step, relative to the same base (the
@@ -117,13 +151,16 @@ class ManipulatingPhase:
         mv, held = self.move, self.held
         if mv is None or held is None:
             return True, {"plan": "discarded after a fault"}
-        # done once the last step has been commanded and the pistons have reached it, or
-        # have had manipulate_settle_s after the planned duration (a finger pressing on the
-        # object may stop short of a force-limited goal); the hold switched on as soon as
-        # the last step was sent ended the move ~40 % short (lock-step)
+        # done once the last step has been commanded and the fingertips measure the
+        # commanded translation (within lift_tolerance_m), or have had manipulate_settle_s
+        # after the planned duration (a finger pressing on the object may stop short). The
+        # hold switched on as soon as the last step was sent ended the move ~40 % short;
+        # judged on the pistons (reach_tolerance_m, 0.3 mm: ~3.6 mm at a tip) it ended at
+        # 0.9-1.5 mm of 2 (lock-step)
         last = self.path_index == len(mv.positions) - 1
-        reached = float(np.max(np.abs(self._x() - self.move_base - mv.positions[-1]))) \
-            <= self.params.reach_tolerance_m
+        achieved = self._achieved() if last else None
+        reached = achieved is not None and float(np.linalg.norm(achieved - mv.offset_m)) \
+            <= self.params.lift_tolerance_m
         settled = self.in_phase_s() >= mv.duration_s + self.params.manipulate_settle_s
         done = last and (reached or settled)
         if done:
@@ -134,4 +171,6 @@ class ManipulatingPhase:
                 self.model.angles(mv.positions[-1][3 * k:3 * k + 3])
                 for k in range(N_FINGERS))])
             self.move = None
-        return done, {"index": self.path_index, "steps": len(mv.positions) - 1}
+        return done, {"index": self.path_index, "steps": len(mv.positions) - 1,
+                      "achieved_mm": None if achieved is None else (achieved * 1e3).tolist(),
+                      "commanded_mm": (mv.offset_m * 1e3).tolist()}
