@@ -233,7 +233,8 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
 
         def distribution() -> tuple[bool, Any]:
             try:
-                d = self.solver.solve(points, normals, m.mu, *gravity_wrench(mass),
+                d = self.solver.solve(points, normals, m.mu,
+                                      *gravity_wrench(mass, down=self.params.gravity_down),
                                       f_min=self.f_min)
             except GraspInfeasibleError as exc:
                 return False, f"{exc.blocking}: {exc.why}"

@@ -44,8 +44,19 @@ class TumParams:
     contact_force_n: float = 3.0
     #: how long the force must stay up to count as a contact
     contact_dwell_s: float = 0.05
-    #: every finger's least normal force in the distribution
-    min_normal_force_n: float = 2.5
+    #: every finger's least normal force in the distribution. 2.0 N: μΣN = 4 N against the
+    #: cuboid's 1.9 N; at 2.5 N the middle pistons need 27-30 N (the 30 N limit: a move's
+    #: step was refused at 30.04 N), at 2.0 N 22-24 N. (1.5 N once let the cuboid slide
+    #: out after a move, but then the distribution's gravity pointed the wrong way: the
+    #: tips pushed the object down with its own weight; see gravity_down.)
+    min_normal_force_n: float = 2.0
+    #: gravity's direction in the hand frame (palm plane z = 0, z along the extended
+    #: fingers): the pattern grasps from above, palm down, so +z (seed §6.4: the cuboid
+    #: "held against gravity"; firmware_sim/world/tum.toml). It was -z (the force model's
+    #: default): the distribution's tip forces pushed the object down with its weight
+    #: instead of holding it up, and the force-controlled hold let it sink and drift
+    #: (lock-step: the object 0.3-0.7 mm down and up to 2.8 mm sideways 1.5 s after a move)
+    gravity_down: tuple[float, float, float] = (0.0, 0.0, 1.0)
     #: a holding finger whose largest force estimate falls below this has lost contact
     contact_lost_force_n: float = 0.5
     #: how long a lost contact must last to be a slip
@@ -69,8 +80,11 @@ class TumParams:
     manipulate_speed_m_s: float = 0.005
     #: largest fingertip step of a manipulation path
     path_step_m: float = 0.0005
-    #: manipulation targets lie this far inside the object along each normal
-    squeeze_m: float = 0.001
+    #: manipulation targets lie this far inside the object along each normal. 0: the
+    #: move's goals go out relative to its first step (supervisor/tum_manipulating.py), so
+    #: a squeeze no longer presses the tips in; it only skewed the angles the piston forces
+    #: are planned at (1 mm: a step's middle force 30.04 N, refused)
+    squeeze_m: float = 0.0
     #: after the planned duration, how long the fingers get to reach the path's end
     manipulate_settle_s: float = 1.0
     #: a move is done once the grasp's translation measured at the fingertips (the

@@ -70,9 +70,10 @@ def test_grasp_pattern_of_fig_6_10(rig, limits_fn):
     assert all(sp.position is None and sp.effort is not None for sp in d.setpoints.values())
     forces = np.array([d.setpoints[n].effort for n in DRIVES])
     assert (forces >= 0).all() and (forces <= 30.0).all()
-    # the piston forces realise the distributed tip forces: they balance the weight
+    # the piston forces realise the distributed tip forces: they hold the weight up,
+    # against gravity along +z in the hand frame (palm down; it was -z: they pushed it down)
     tips = sup.held.tip_forces_n
-    assert tips.sum(axis=0) == pytest.approx([0.0, 0.0, 0.195 * 9.80665], abs=1e-4)
+    assert tips.sum(axis=0) == pytest.approx([0.0, 0.0, -0.195 * 9.80665], abs=1e-4)
     for k in range(4):
         f = MODEL.cylinder_forces(k, sup.held.q[k], tips[k])
         assert forces[3 * k:3 * k + 3] == pytest.approx(f)
