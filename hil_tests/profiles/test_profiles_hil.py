@@ -141,11 +141,11 @@ def _full_sequence(rig: ProfileRig) -> None:
     10° about x, the achieved rotation within 3° of the command (the motor angles of the
     compliant grasp's statics, open loop in the object's pose: 0.45° in lock-step, 1.2-1.6°
     through the daemon, loaded or not; 3° is the demo's tolerance); tum moves it
-    2 mm up (towards the palm): the achieved z offset between -2.5 and -0.2 mm, sideways
-    within 2 mm (measured -0.4 to -1.5 mm: the move is open loop in the object's
-    position; the pads' compliance and the object's sag on them when the hold's force
-    control takes over). Every profile: not dropped while
-    held, released at the end.
+    2 mm up (towards the palm): the achieved z offset within 0.5 mm of the command,
+    sideways within 1 mm (measured -1.72 to -1.76 mm, sideways <= 0.63 mm: the move ends
+    when the fingertips, from the oil-model estimates and the finger kinematics, measure
+    the 2 mm; the object lags the tips by its pads' compliance). Every profile: not
+    dropped while held, released at the end.
     """
     _sequence_expected(rig)
     _backdoor(rig)
@@ -186,10 +186,10 @@ def _full_sequence(rig: ProfileRig) -> None:
         t = rig.truth()
         moved = (np.array(t["object"]["position_m"]) - x0) * 1e3
         assert not t["object"]["dropped"] and len({c["finger"] for c in t["contacts"]}) == 4
-        # towards the palm, not past the command by more than 0.5 mm, sideways < 2 mm
-        # (as test_tum_lockstep.py: measured -0.4 to -1.5 mm; open loop in the object's
-        # position, the pads' compliance and the object's sag on them)
-        assert -2.5 < moved[2] < -0.2 and np.linalg.norm(moved[:2]) < 2.0, moved
+        # within 0.5 mm of the command, sideways < 1 mm (as test_tum_lockstep.py: the move
+        # ends when the fingertips measure it; measured -1.72 to -1.76 mm, sideways
+        # <= 0.63 mm through the daemon; the object lags the tips ~0.2 mm on its pads)
+        assert -2.5 < moved[2] < -1.5 and np.linalg.norm(moved[:2]) < 1.0, moved
     elif p == "heidari":
         # the gripper's object is a fixed cylinder (the world does not move it): the
         # ground truth of the open-loop grasp is that both fingers press on it

@@ -22,16 +22,17 @@ pytestmark = pytest.mark.backdoor("can")
 
 #: the commanded move: 2 mm towards the palm (up: the palm faces down, gravity is +z)
 MOVE_MM = np.array([0.0, 0.0, -2.0])
-#: the achieved move along z lies between these (mm): towards the palm, not past the command
-#: by more than 0.5 mm. Measured -0.4 to -1.3 mm in lock-step (100 Hz: -0.4; 200 Hz: -0.6
-#: to -1.3): the goals move the tips 2 mm, the object lags by the pads' compliance and sags
-#: back ~0.5 mm on its tangential pads when the hold's force control takes over. The move
-#: is open loop in the object's position: nothing on the hand measures it.
-MOVE_RANGE_MM = (-2.5, -0.2)
-#: sideways the object stays within this of where it was (measured 0.1-1.73 mm over ~15
-#: runs: the tips do not all lag the path alike, and the runs are not bit-identical — the
-#: drive nodes and the host meet through the slcan pty's threads; the demo allows 2 mm)
-SIDEWAYS_MM = 2.0
+#: the achieved move along z lies between these (mm): within 0.5 mm of the command.
+#: Measured -1.69 to -1.85 mm (10 runs), the same 1.5 s later: the move ends when the
+#: fingertips (oil-model x_F through the finger kinematics) measure the 2 mm, the object
+#: lags the tips by ~0.2 mm on its tangential pads. Was -0.4 to -1.5 mm: the move ended on
+#: a piston tolerance 12x too coarse at the tips, its first step pressed the tips 1 mm
+#: further in, and the force distribution's gravity pointed towards the palm, so the hold
+#: pushed the object down and let it drift (docs/hand_sequences.md, the tum part).
+MOVE_RANGE_MM = (-2.5, -1.5)
+#: sideways the object stays within this of where it was (measured 0.06-0.62 mm over 10
+#: runs; was 0.1-1.73 mm, 2 mm allowed, while the hold let the object drift)
+SIDEWAYS_MM = 1.0
 #: the world's operator lets go of the object once all 12 pistons have been still for
 #: 0.3 s: the hold must come to rest within this of world time after it starts. Measured
 #: 0.50-1.4 s over 30 runs with the hold's dead band (supervisor/tum_hold.py); before it,
