@@ -382,6 +382,8 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
             out["grasp"] = {"tips_mm": (h.tips_m * 1e3).tolist(), "mass_kg": h.mass_kg,
                             "piston_forces_n": None if h.piston_forces_n is None
                             else h.piston_forces_n.tolist(), **h.check.as_dict()}
+        if self.state == "holding":
+            out["hold"] = self.force_hold.as_dict()   # which drives stand still
         if self.move is not None:
             out["path"] = {"index": self.path_index, "steps": len(self.move.positions) - 1}
         return out

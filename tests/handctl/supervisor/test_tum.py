@@ -82,6 +82,7 @@ def test_grasp_pattern_of_fig_6_10(rig, limits_fn):
     # the resume band is force-controlled again, the others stay still
     d = feed.step(sup, plant)
     assert all(sp.velocity == 0.0 and sp.effort is None for sp in d.setpoints.values())
+    assert sup.progress()["hold"]["resting"] == list(DRIVES)
     feed.effort[5] += 1.5 * sup.params.hold_resume_band_n
     d = feed.step(sup, plant)
     assert [n for n, sp in d.setpoints.items() if sp.effort is not None] == [DRIVES[5]]
