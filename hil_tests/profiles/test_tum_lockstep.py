@@ -33,6 +33,8 @@ MOVE_RANGE_MM = (-2.5, -1.5)
 #: sideways the object stays within this of where it was (measured 0.06-0.62 mm over 10
 #: runs; was 0.1-1.73 mm, 2 mm allowed, while the hold let the object drift)
 SIDEWAYS_MM = 1.0
+#: in the second after that the held object moves less than this (mm; measured <= 0.01)
+DRIFT_MM = 0.2
 #: the world's operator lets go of the object once all 12 pistons have been still for
 #: 0.3 s: the hold must come to rest within this of world time after it starts. Measured
 #: 0.50-1.4 s over 30 runs with the hold's dead band (supervisor/tum_hold.py); before it,
@@ -99,6 +101,14 @@ def test_the_grasp_pattern_holds_moves_and_releases_the_seeds_cuboid(tum: Lockst
              - np.array(before["object"]["position_m"])) * 1e3
     assert MOVE_RANGE_MM[0] < moved[2] < MOVE_RANGE_MM[1], moved
     assert np.linalg.norm(moved[:2]) < SIDEWAYS_MM, moved
+    # the hold keeps it there: a second later it has not drifted (it sank 0.1-0.3 mm and
+    # slid up to 1.5 mm sideways in that second while the distribution's gravity pointed
+    # towards the palm and the fingers pushed the object down; now <= 0.01 mm)
+    for _ in range(round(1.0 / tum.period_s)):
+        tum.step()
+    drift = (np.array(tum.truth()["object"]["position_m"])
+             - np.array(after["object"]["position_m"])) * 1e3
+    assert np.linalg.norm(drift) < DRIFT_MM and tum.state() == "holding", drift
     tum.supervisor.request("release", {})
     tum.run_until(lambda: tum.state() == "idle", 8.0)
     assert tum.states[-3:] == ["vertical_opening", "opening", "idle"]

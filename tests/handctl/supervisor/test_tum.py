@@ -115,6 +115,12 @@ def test_manipulation_translates_the_grasp(rig):
     assert sp.position is not None and sp.effort is not None   # force-limited position
     feed.run(sup, 500, plant, until=lambda: sup.state == "holding")
     assert sup.held.tips_m - before == pytest.approx(np.tile([0.0, 0.0, -0.002], (4, 1)))
+    # the move's end reports the translation the fingertips measure (from the pistons'
+    # estimates through the finger kinematics) next to the command
+    arrived = next(e for e in reversed(feed.events()) if e.source == "manipulating")
+    done = arrived.values["path_done"]
+    assert done["commanded_mm"] == pytest.approx([0.0, 0.0, -2.0])
+    assert len(done["achieved_mm"]) == 3 and np.all(np.isfinite(done["achieved_mm"]))
     with pytest.raises(RequestError) as e:
         sup.request("move_to", {"offset_mm": [0.0, 0.0, 30.0]})
     assert e.value.field == "offset_mm" and "step" in str(e.value)
