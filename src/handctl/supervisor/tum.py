@@ -45,6 +45,7 @@ from handctl.supervisor.phases import HandSpec, guard
 from handctl.supervisor.sequence import SequenceSupervisor
 from handctl.supervisor.signals import Debounce
 from handctl.supervisor.tum_chart import TumChart, TumParams
+from handctl.supervisor.tum_hold import ForceHold
 from handctl.supervisor.tum_manipulating import ManipulatingPhase
 from handctl.supervisor.tum_plan import TumHeld, TumMove, check_forces
 
@@ -86,6 +87,8 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
         self.touch = [Debounce() for _ in FINGER_NAMES]
         self.in_contact = [False] * N_FINGERS
         self.slip_watch = Debounce()
+        #: the hold's dead band: drives at their force stand still (:mod:`.tum_hold`)
+        self.force_hold = ForceHold(DRIVES, p.hold_rest_band_n, p.hold_resume_band_n)
         self.held: TumHeld | None = None
         self.mass_hint: float | None = None
         self.f_min = p.min_normal_force_n
@@ -230,7 +233,8 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
 
         def distribution() -> tuple[bool, Any]:
             try:
-                d = self.solver.solve(points, normals, m.mu, *gravity_wrench(mass),
+                d = self.solver.solve(points, normals, m.mu,
+                                      *gravity_wrench(mass, down=self.params.gravity_down),
                                       f_min=self.f_min)
             except GraspInfeasibleError as exc:
                 return False, f"{exc.blocking}: {exc.why}"
@@ -280,19 +284,22 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
 
     def enter_holding(self) -> None:
         self.slip_watch.reset()
+        self.force_hold.reset()
 
     def resume_holding(self) -> None:
         self.carry(self.slip_watch)
+        self.force_hold.reset()   # after a hold or a recovery: control to the forces again
 
     def _hold_forces(self) -> dict[str, Setpoint]:
         assert self.held is not None and self.held.piston_forces_n is not None
         f = self.held.piston_forces_n
-        err = np.abs(self._forces() - f)
+        now = self._forces()
+        err = np.abs(now - f)
         worst = int(np.nanargmax(np.where(np.isnan(err), -np.inf, err)))
-        self.sequence_warning = (f"{DRIVES[worst]} force {self._forces()[worst]:.1f} N, set "
+        self.sequence_warning = (f"{DRIVES[worst]} force {now[worst]:.1f} N, set "
                                  f"{f[worst]:.1f} N" if err[worst] > self.params.force_tolerance_n
                                  else "")
-        return {d: Setpoint(effort=float(v)) for d, v in zip(DRIVES, f, strict=True)}
+        return self.force_hold.setpoints(f, now)
 
     def act_holding(self) -> dict[str, Setpoint]:
         return self._hold_forces()
@@ -375,6 +382,8 @@ class TumSupervisor(ManipulatingPhase, SequenceSupervisor[TumParams]):
             out["grasp"] = {"tips_mm": (h.tips_m * 1e3).tolist(), "mass_kg": h.mass_kg,
                             "piston_forces_n": None if h.piston_forces_n is None
                             else h.piston_forces_n.tolist(), **h.check.as_dict()}
+        if self.state == "holding":
+            out["hold"] = self.force_hold.as_dict()   # which drives stand still
         if self.move is not None:
             out["path"] = {"index": self.path_index, "steps": len(self.move.positions) - 1}
         return out

@@ -70,12 +70,23 @@ def test_grasp_pattern_of_fig_6_10(rig, limits_fn):
     assert all(sp.position is None and sp.effort is not None for sp in d.setpoints.values())
     forces = np.array([d.setpoints[n].effort for n in DRIVES])
     assert (forces >= 0).all() and (forces <= 30.0).all()
-    # the piston forces realise the distributed tip forces: they balance the weight
+    # the piston forces realise the distributed tip forces: they hold the weight up,
+    # against gravity along +z in the hand frame (palm down; it was -z: they pushed it down)
     tips = sup.held.tip_forces_n
-    assert tips.sum(axis=0) == pytest.approx([0.0, 0.0, 0.195 * 9.80665], abs=1e-4)
+    assert tips.sum(axis=0) == pytest.approx([0.0, 0.0, -0.195 * 9.80665], abs=1e-4)
     for k in range(4):
         f = MODEL.cylinder_forces(k, sup.held.q[k], tips[k])
         assert forces[3 * k:3 * k + 3] == pytest.approx(f)
+    # the forces reached (this plant tracks them exactly): every drive stands still, the
+    # hold's dead band (supervisor/tum_hold.py); a drive pushed off its force by more than
+    # the resume band is force-controlled again, the others stay still
+    d = feed.step(sup, plant)
+    assert all(sp.velocity == 0.0 and sp.effort is None for sp in d.setpoints.values())
+    assert sup.progress()["hold"]["resting"] == list(DRIVES)
+    feed.effort[5] += 1.5 * sup.params.hold_resume_band_n
+    d = feed.step(sup, plant)
+    assert [n for n, sp in d.setpoints.items() if sp.effort is not None] == [DRIVES[5]]
+    assert d.setpoints[DRIVES[5]].effort == pytest.approx(forces[5])
     sup.request("release", {})
     feed.run(sup, 3000, plant, until=lambda: sup.state == "idle")
     assert edges(feed)[-3:] == [("holding", "vertical_opening"), ("vertical_opening", "opening"),
@@ -104,6 +115,12 @@ def test_manipulation_translates_the_grasp(rig):
     assert sp.position is not None and sp.effort is not None   # force-limited position
     feed.run(sup, 500, plant, until=lambda: sup.state == "holding")
     assert sup.held.tips_m - before == pytest.approx(np.tile([0.0, 0.0, -0.002], (4, 1)))
+    # the move's end reports the translation the fingertips measure (from the pistons'
+    # estimates through the finger kinematics) next to the command
+    arrived = next(e for e in reversed(feed.events()) if e.source == "manipulating")
+    done = arrived.values["path_done"]
+    assert done["commanded_mm"] == pytest.approx([0.0, 0.0, -2.0])
+    assert len(done["achieved_mm"]) == 3 and np.all(np.isfinite(done["achieved_mm"]))
     with pytest.raises(RequestError) as e:
         sup.request("move_to", {"offset_mm": [0.0, 0.0, 30.0]})
     assert e.value.field == "offset_mm" and "step" in str(e.value)
