@@ -59,9 +59,12 @@ TOLERANCES: dict[str, dict[str, float]] = {
     # the object): 0.45° off in lock-step; the daemon on a loaded machine adds the
     # fingers' tracking lag at the end of the move
     "srrs": {"angle_deg": 3.0, "position_mm": 3.0},
-    # the lift is force/position control on oil-model estimates (no direct
-    # position sensor on the fingertips)
-    "tum": {"position_mm": 2.0},
+    # the lift ends when the fingertips' translation, estimated from the oil-model
+    # piston positions through the finger kinematics, is within 0.2 mm of the command
+    # (no sensor on the object); the world's object then lies 0.24-0.31 mm short
+    # (-1.69..-1.76 of -2 mm in lock-step and through the daemon, sideways <= 0.63 mm):
+    # the bound of the end-to-end test, 0.5 mm
+    "tum": {"position_mm": 0.5},
 }
 
 #: the one sentence the heidari report always carries
