@@ -156,3 +156,16 @@ def check_the_boundary(daemon, sim, c) -> None:
                    if e["kind"] == "transition" and e.get("origin") == "supervisor"]
     assert transitions, "the supervisor's transitions are recorded"
     assert any(e.get("values") for e in transitions)  # with the guard values
+
+
+def test_the_supervisors_enable_is_a_pause_not_a_missed_deadline(srrs) -> None:
+    """The supervisor's first step enables the hand (mode, gains, limits, torque: a few
+    dozen transactions, longer than a 5 ms period). That is activation work: the schedule
+    re-phases after it and counts a pause, as after the lifecycle's own operations."""
+    daemon, sim, c = srrs
+    wait_for(lambda: c.call("status", {"sections": ["supervisor"]})["supervisor"]["detail"]
+             .get("state") == "idle", what="the supervisor's first step (enable)")
+    st = c.call("status", {"sections": ["lifecycle", "loop"]})
+    operations = len(st["lifecycle"]["history"])  # configure, activate: one pause each
+    assert [h["event"] for h in st["lifecycle"]["history"]] == ["configure", "activate"]
+    assert st["loop"]["pauses"] == operations + 1, st["loop"]

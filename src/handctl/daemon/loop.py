@@ -107,6 +107,8 @@ class ControlLoop:
         self._sup_status_t = -math.inf
         self._skipped_since_obs = 0
         self._first_after_pause = True
+        #: the supervisor's ``enable`` ran in this cycle: re-phase after it (stages.write)
+        self.rephase_after_cycle = False
         #: the supervisor has had its first (fresh) observation since activation
         self._started = False
         #: an ``activate`` waiting for the supervisor's first step: (future, result)
@@ -319,10 +321,18 @@ class ControlLoop:
                         supervisor=self._sup_status)
         self.board.publish(snap)
         end = time.monotonic()
-        missed, skipped = sched.advance(end)
+        if self.rephase_after_cycle:  # the supervisor's enable ran (stages.write)
+            self.rephase_after_cycle = False
+            missed, skipped = False, 0
+            self.stats.record_cycle(due, t0, end, times, missed, skipped)
+            self.stats.pause()
+            sched.restart(end)
+            self._first_after_pause = True
+        else:
+            missed, skipped = sched.advance(end)
+            self.stats.record_cycle(due, t0, end, times, missed, skipped)
         if self.lifecycle.state is State.ACTIVE:  # what the supervisor is told it missed
             self._skipped_since_obs += skipped
-        self.stats.record_cycle(due, t0, end, times, missed, skipped)
         self.recorder.put("cycle", (snap, times, lateness, missed, skipped), t1)
         self.last_cycle_end_s = end
         healthy, why = self._healthy(end, hs, fresh)

@@ -56,6 +56,13 @@ def write(loop: ControlLoop, decision: Decision, hs: HandState, fresh: np.ndarra
     assert plant is not None
     if decision.action != "none":
         loop.ops.action(decision)
+        # The supervisor's enable is the device side of an activation (its first step
+        # after `activate`, or after a recovery): mode, gains, limits, goals, torque, a
+        # few dozen transactions (~12 ms for three servos). The schedule re-phases after
+        # it, as after a lifecycle operation, and counts a pause rather than a missed
+        # deadline; hold and safe stop are the loop's own fault reactions and are
+        # judged like any other cycle.
+        loop.rephase_after_cycle = loop.rephase_after_cycle or decision.action == "enable"
     if decision.severity == "stop":
         loop.ops.fault(f"supervisor: {decision.status or 'stop'}")
         return {}
