@@ -162,7 +162,7 @@ def test_the_supervisors_enable_is_a_pause_not_a_missed_deadline(srrs) -> None:
     """The supervisor's first step enables the hand (mode, gains, limits, torque: a few
     dozen transactions, longer than a 5 ms period). That is activation work: the schedule
     re-phases after it and counts a pause, as after the lifecycle's own operations."""
-    daemon, sim, c = srrs
+    _daemon, _sim, c = srrs
     wait_for(lambda: c.call("status", {"sections": ["supervisor"]})["supervisor"]["detail"]
              .get("state") == "idle", what="the supervisor's first step (enable)")
     st = c.call("status", {"sections": ["lifecycle", "loop"]})
