@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -26,15 +25,6 @@ pytestmark = pytest.mark.backdoor("dynamixel")
 #: 0.45° with the compliant grasp's goals, tracked; the rigid IK's goals gave 3.7°: 8.0°
 #: about an axis 20° off x)
 ROTATION_TOLERANCE_DEG = 1.5
-
-
-@pytest.fixture
-def srrs() -> Iterator[Lockstep]:
-    rig = Lockstep("srrs")
-    try:
-        yield rig
-    finally:
-        rig.close()
 
 
 def _held(rig: Lockstep) -> np.ndarray:

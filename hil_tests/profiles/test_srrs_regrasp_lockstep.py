@@ -10,7 +10,6 @@ truth (simulator only) judges it. Figures: docs/hand_sequences.md, srrs.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,15 +52,6 @@ class Run:
 
     def total(self, rend: np.ndarray) -> np.ndarray:
         return np.asarray(Rotation.from_matrix(rend @ self.marks[0][1].T).as_rotvec())
-
-
-@pytest.fixture
-def srrs() -> Iterator[Lockstep]:
-    rig = Lockstep("srrs")
-    try:
-        yield rig
-    finally:
-        rig.close()
 
 
 def _orientation(rig: Lockstep) -> np.ndarray:

@@ -10,8 +10,6 @@ not have, and the move was refused or let the object go.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 import pytest
 from lockstep import Lockstep
@@ -41,15 +39,6 @@ DRIFT_MM = 0.2
 #: the force law hunted against the seals' stiction and the let-go came 0.5-7.9 s after
 #: the hold started (13 runs), so the tests took the support away through the backdoor.
 LET_GO_S = 2.5
-
-
-@pytest.fixture
-def tum() -> Iterator[Lockstep]:
-    rig = Lockstep("tum")
-    try:
-        yield rig
-    finally:
-        rig.close()
 
 
 def _fingers(truth: dict) -> set[int]:
