@@ -7,7 +7,9 @@ Setup: the profile's simulated hand (``python -m firmware_sim hand``) and the da
 through :mod:`handctl.demo.session` as a user starts them. Each cycle is ``grasp``,
 wait for ``holding``, hold ``--hold`` seconds, ``release``, wait for ``idle``; a
 cycle that does not get there in time (or is refused) is a failure, recorded with
-its reason, and the hand is brought back (``recover``/``release``) before the next.
+its reason, and the hand is brought back (``recover``/``release``) before the next
+(srrs: an object dropped is put back by the operator, ``world.place``, counted in
+``objects_placed_again``).
 
 Figures:
 
@@ -122,6 +124,12 @@ def bring_back(c: DaemonClient) -> str:
     return ""
 
 
+def _object_phase(sim: SimulatedHandProcess) -> str:
+    """The world's object phase (placed, released, dropped), from its truth."""
+    obj = sim.backdoor().call("world.truth")["truth"].get("object") or {}
+    return str(obj.get("phase", "none"))
+
+
 def one_cycle(c: DaemonClient, hold_s: float, timeout_s: float,
               before_release: Callable[[], object] | None = None) -> None:
     """grasp -> holding -> hold -> release -> idle (raises on anything else);
@@ -203,6 +211,12 @@ def soak(profile: str, cycles: int, block: int, hold_s: float, timeout_s: float,
             # tum: dropped, see docs/hand_sequences.md)
             catch = (lambda: sim.backdoor().call("world.catch")) if profile == "srrs" \
                 else None
+            # srrs: after a failure the operator puts a dropped object back (backdoor
+            # ``world.place``), or every later grasp finds nothing: a soak that lost its
+            # object under load measured only failures (2026-12-22, beside other suites)
+            place = (lambda: str(sim.backdoor().call("world.place")["phase"])) \
+                if profile == "srrs" else None
+            placed_again = 0
             rss: dict[str, list[float]] = {k: [] for k in pids}
             at: list[float] = []
             failures: list[dict[str, Any]] = []
@@ -220,6 +234,11 @@ def soak(profile: str, cycles: int, block: int, hold_s: float, timeout_s: float,
                     stuck = bring_back(c)
                     if stuck:
                         failures[-1]["not_brought_back"] = stuck
+                    if place is not None:
+                        before = _object_phase(sim)
+                        if before == "dropped" and place() == "placed":
+                            placed_again += 1
+                            failures[-1]["object"] = "dropped: placed again"
                 done += 1
                 at.append(float(done))
                 for name, pid in pids.items():
@@ -252,6 +271,7 @@ def soak(profile: str, cycles: int, block: int, hold_s: float, timeout_s: float,
     return {
         "profile": profile, "cycles_requested": cycles, "cycles_done": done,
         "failures": {"count": len(failures), "first": failures[:5]},
+        "objects_placed_again": placed_again,
         "hold_s": hold_s, "wall_s": time.monotonic() - t_start,
         "rss_mb": {name: memory(v, at) for name, v in rss.items()},
         "blocks": [{"cycles": block, **b} for b in blocks],

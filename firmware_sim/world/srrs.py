@@ -33,7 +33,7 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from firmware_sim.world import base
+from firmware_sim.world import srrs_truth
 from firmware_sim.world.base import RELEASE_S, Backlash, EventLog, locked, new_lock, parse_realism
 from firmware_sim.world.contact import PointContact
 from firmware_sim.world.objects import Body, ObjectSpec, parse_object_spec
@@ -97,6 +97,7 @@ class SrrsWorld:
         self._last_key: tuple[float, ...] | None = None
         self._was = [(False, False)] * 3
         self._substeps = 1
+        self._offset_m = offset_m
         self._place(offset_m)
 
     # -- placement ---------------------------------------------------------------------------
@@ -169,6 +170,20 @@ class SrrsWorld:
             self._regrasp = "opening"
             self.events.record("caught", self.t_s,
                                centre_m=[round(v, 5) for v in self.rigid.pos])
+        return self.phase
+
+    @locked
+    def place_again(self) -> str:
+        """The operator puts a dropped object back where it was first placed (between
+        grasps, as a person restarting the task would; an unattended soak needs it). It
+        rests on top if the fingertips are in the way (:meth:`_place`). Returns the phase
+        (an object that is not dropped is left as it is)."""
+        if self.phase == "dropped" and self.body is not None:
+            self._let_go_t = None
+            self._still_s = self._free_s = 0.0
+            self._regrasp = ""
+            self._place(self._offset_m)
+            self.events.record("placed_again", self.t_s, placement=self.placement)
         return self.phase
 
     # -- stepping ----------------------------------------------------------------------------
@@ -375,37 +390,11 @@ class SrrsWorld:
 
     # -- truth -------------------------------------------------------------------------------
     def backdoor_ops(self) -> dict[str, Any]:
-        """Backdoor operations: ``truth``, ``release`` (see :func:`.base.backdoor_ops`) and
-        ``catch`` (:meth:`catch`)."""
-        ops = base.backdoor_ops(self, self.let_go)
-
-        def catch(_request: dict[str, Any]) -> dict[str, Any]:
-            """The operator takes the object where it is (until the hand has regrasped it)."""
-            return {"phase": self.catch(), "t_s": self.t_s}
-
-        ops["catch"] = catch
-        return ops
+        """Backdoor operations: ``truth``, ``release``, ``catch`` and ``place``
+        (:func:`.srrs_truth.backdoor_ops`)."""
+        return srrs_truth.backdoor_ops(self)
 
     @locked
     def truth(self) -> dict[str, Any]:
-        """Ground truth for the backdoor (JSON-ready)."""
-        obj = None
-        rigid = self.rigid
-        if self.spec is not None and rigid is not None:
-            obj = {"spec": self.spec.text, "centre_m": list(rigid.pos),
-                   "rotation": [list(row) for row in rigid.rotation()],
-                   "rotation_vector_rad": list(rigid.rotation_vector()),
-                   "velocity_m_s": list(rigid.vel), "phase": self.phase,
-                   "placement": self.placement, "mu": self.mu,
-                   "distance_from_o_m": math.sqrt(sum(v * v for v in rigid.pos))}
-        contacts = [{"finger": i + 1, "position_m": list(self.tips[i]),
-                     "force_n": list(self.forces[i]), "normal_n": pad.normal_n,
-                     "tangential_n": pad.tangential_n, "slipping": pad.slipping,
-                     "slip_m": pad.slip_m}
-                    for i, pad in enumerate(self.pads) if pad.active]
-        return {"world": "srrs", "t_s": self.t_s, "object": obj, "contacts": contacts,
-                "events": self.events.as_list(),
-                "mechanism": {"theta1_rad": list(self.theta1), "beta_rad": list(self.beta),
-                              "tips_m": [list(t) for t in self.tips]},
-                "loads_nm": {str(k): v for k, v in self.loads_nm.items()},
-                "realism": sorted(self.realism)}
+        """Ground truth for the backdoor (JSON-ready; :func:`.srrs_truth.truth`)."""
+        return srrs_truth.truth(self)

@@ -80,3 +80,30 @@ def test_about_the_palm_normal_the_rigid_ik_reaches_a_third_without_slipping() -
         out[name] = math.degrees(float(axis @ turned))
     assert 2.0 < out["z"] < 5.0, out
     assert out["x"] > 8.5, out
+
+
+def test_a_dropped_object_is_placed_again_where_it_was_first_put() -> None:
+    """Backdoor ``place``: the operator puts a dropped object back (an unattended soak's
+    way on after a drop); an object that is not dropped is left alone."""
+    world = SrrsWorld()
+    home = tuple(world.rigid.pos) if world.rigid is not None else None
+    assert world.place_again() == "placed" and world.rigid is not None
+    assert tuple(world.rigid.pos) == home              # placed: nothing changed
+    theta = _close(world, np.full(3, world.params.open_theta1_rad))
+    for _ in range(600):
+        _step(world, theta)
+    assert world.phase == "released"
+    assert world.place_again() == "released"           # held by the fingers: left alone
+    opened = np.full(3, world.params.open_theta1_rad)
+    for _ in range(600):                                # the hand opens: the object falls
+        _step(world, opened)
+    assert world.phase == "dropped"
+    ops = world.backdoor_ops()
+    assert ops["place"]({})["phase"] == "placed"
+    assert world.rigid is not None and home is not None
+    assert np.allclose(world.rigid.pos, home, atol=1e-9)
+    assert any(e["kind"] == "placed_again" for e in world.truth()["events"])
+    theta = _close(world, opened)                       # and the hand can grasp it again
+    for _ in range(600):
+        _step(world, theta)
+    assert world.phase == "released" and all(pad.active for pad in world.pads)

@@ -18,8 +18,9 @@ def test_truth_and_release_over_the_backdoor(make) -> None:
     world = make()
     door = Backdoor()
     door.extend(world.backdoor_ops(), prefix="world")
-    # the 3-RRS world also has the light bulb's socket (catch: hold the object for a regrasp)
-    extra = ["world.catch"] if make is SrrsWorld else []
+    # the 3-RRS world also has the light bulb's socket (catch: hold the object for a
+    # regrasp) and the operator's place (a dropped object put back)
+    extra = ["world.catch", "world.place"] if make is SrrsWorld else []
     assert door.names == [*extra, "world.release", "world.truth"]
     reply = door.handle({"op": "world.truth"})
     assert reply["ok"]
