@@ -16,6 +16,7 @@ it is accepted.
 
 from __future__ import annotations
 
+import queue
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -112,7 +113,11 @@ class JointSupervisor:
     """Hold; ``move_to {"pose": {joint: rad}}`` checked by ``hand.check``; ``stop``.
 
     There is no grasp sequence: ``grasp``, ``release`` and ``rotate`` are refused
-    with a RequestError saying so.
+    with a RequestError saying so. As the Supervisor contract says, ``request`` runs on
+    the daemon's slow-work thread: it validates there and queues the change, which the
+    next ``step`` (loop thread) applies. (It used to change the state at once: a
+    ``stop`` between its two writes left a step with "moving" and no target, found by
+    the 10⁴-request fuzz in CI.)
     """
 
     def __init__(self, hand: Hand, tolerance_rad: float = 0.02,
@@ -125,12 +130,13 @@ class JointSupervisor:
         self.events: list[Event] = []
         self.accepted = 0
         self.t_s = 0.0
+        #: changes accepted by ``request`` (slow-work thread), applied by ``step``
+        self._pending: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
 
     def request(self, method: str, params: Mapping[str, Any]) -> dict[str, Any]:
         if method == "stop":
-            self.target = {}
-            self._go("holding", "stop requested")
-            return {"state": self.state}
+            self._pending.put(self._apply_stop)
+            return {"state": "holding"}
         if method != "move_to":
             raise RequestError(method, None, "the joint-level test supervisor has no such "
                                              "sequence")
@@ -147,10 +153,18 @@ class JointSupervisor:
         except LimitError as exc:
             raise RequestError(method, f"pose.{exc.unit}" if exc.unit else "pose",
                                exc.why) from None
-        self.target = {k: float(v) for k, v in pose.items()}
+        target = {k: float(v) for k, v in pose.items()}
         self.accepted += 1
-        self._go("moving", "move_to accepted", target=dict(self.target))
-        return {"target": self.target}
+        self._pending.put(lambda: self._apply_move(target))
+        return {"target": target}
+
+    def _apply_stop(self) -> None:
+        self.target = {}
+        self._go("holding", "stop requested")
+
+    def _apply_move(self, target: dict[str, float]) -> None:
+        self.target = target
+        self._go("moving", "move_to accepted", target=dict(target))
 
     def _go(self, state: str, why: str, **values: Any) -> None:
         if state != self.state:
@@ -159,6 +173,11 @@ class JointSupervisor:
 
     def step(self, obs: Observation) -> Decision:
         self.t_s = obs.t_s
+        while True:
+            try:
+                self._pending.get_nowait()()
+            except queue.Empty:
+                break
         setpoints: dict[str, Setpoint] = {}
         if self.state == "moving":
             index = {n: i for i, n in enumerate(obs.state.joints)}
