@@ -13,6 +13,7 @@ hold (RUTH's), after one retry.
 
 from __future__ import annotations
 
+import queue
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -33,17 +34,25 @@ HOLD_RIG = SimpleNamespace(load_profile=lambda p: {**load_profile(p), "safe_stat
 
 
 class ActionOnRequest:
-    """``stop`` -> one ``hold`` action on the next step, ``release`` -> one ``safe_stop``."""
+    """``stop`` -> one ``hold`` action on the next step, ``release`` -> one ``safe_stop``.
+
+    ``request`` runs on the daemon's slow-work thread and ``step`` on the loop thread:
+    the actions pass through a queue (a shared attribute read and reset by ``step``
+    could lose one that arrived in between)."""
 
     def __init__(self, hand: Any) -> None:
-        self.pending = "none"
+        self.pending: queue.SimpleQueue[str] = queue.SimpleQueue()
 
     def request(self, method: str, params: Mapping[str, Any]) -> dict[str, Any]:
-        self.pending = {"stop": "hold", "release": "safe_stop"}.get(method, "none")
-        return {"action": self.pending}
+        action = {"stop": "hold", "release": "safe_stop"}.get(method, "none")
+        self.pending.put(action)
+        return {"action": action}
 
     def step(self, obs: Observation) -> Decision:
-        action, self.pending = self.pending, "none"
+        try:
+            action = self.pending.get_nowait()
+        except queue.Empty:
+            action = "none"
         return Decision(action=action)  # type: ignore[arg-type]
 
     def status(self) -> dict[str, Any]:
