@@ -195,12 +195,7 @@ class ControlLoop:
                     self._settle_activation("the daemon shut down")
                 return
             if paused:
-                self.stats.pause()
-                sched.restart(time.monotonic())
-                # the slots before the pause are no one's concern now, and the first read
-                # after an operation (a mode change, a reboot) may take longer than usual
-                self._skipped_since_obs = 0
-                self._first_after_pause = True
+                self._pause(sched, time.monotonic())
             if state is State.UNCONFIGURED or self.plant is None:
                 # nothing to read: no hand (not configured, or a recover that could not
                 # reopen it yet); requests and status are still answered
@@ -222,6 +217,16 @@ class ControlLoop:
                 self.watchdog.loop_tick(time.monotonic(), False, "control cycle raised")
                 sched.advance(time.monotonic())
             sleep_until(sched.due_s, self._wake)
+
+    def _pause(self, sched: Schedule, now_s: float) -> None:
+        """The schedule stops for device work longer than a period (a lifecycle operation,
+        the supervisor's enable) and re-phases at ``now_s``: counted as a pause."""
+        self.stats.pause()
+        sched.restart(now_s)
+        # the slots before the pause are no one's concern now, and the first read after
+        # an operation (a mode change, a reboot) may take longer than usual
+        self._skipped_since_obs = 0
+        self._first_after_pause = True
 
     def _refuse(self, requests: list[_Inbox], why: str) -> None:
         for r in requests:
@@ -321,16 +326,12 @@ class ControlLoop:
                         supervisor=self._sup_status)
         self.board.publish(snap)
         end = time.monotonic()
-        if self.rephase_after_cycle:  # the supervisor's enable ran (stages.write)
-            self.rephase_after_cycle = False
-            missed, skipped = False, 0
-            self.stats.record_cycle(due, t0, end, times, missed, skipped)
-            self.stats.pause()
-            sched.restart(end)
-            self._first_after_pause = True
-        else:
-            missed, skipped = sched.advance(end)
-            self.stats.record_cycle(due, t0, end, times, missed, skipped)
+        # after the supervisor's enable (stages.write) the schedule re-phases instead
+        rephase, self.rephase_after_cycle = self.rephase_after_cycle, False
+        missed, skipped = (False, 0) if rephase else sched.advance(end)
+        self.stats.record_cycle(due, t0, end, times, missed, skipped)
+        if rephase:
+            self._pause(sched, end)
         if self.lifecycle.state is State.ACTIVE:  # what the supervisor is told it missed
             self._skipped_since_obs += skipped
         self.recorder.put("cycle", (snap, times, lateness, missed, skipped), t1)

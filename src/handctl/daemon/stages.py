@@ -62,7 +62,8 @@ def write(loop: ControlLoop, decision: Decision, hs: HandState, fresh: np.ndarra
         # it, as after a lifecycle operation, and counts a pause rather than a missed
         # deadline; hold and safe stop are the loop's own fault reactions and are
         # judged like any other cycle.
-        loop.rephase_after_cycle = loop.rephase_after_cycle or decision.action == "enable"
+        if decision.action == "enable":
+            loop.rephase_after_cycle = True
     if decision.severity == "stop":
         loop.ops.fault(f"supervisor: {decision.status or 'stop'}")
         return {}

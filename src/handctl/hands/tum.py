@@ -27,7 +27,6 @@ from handctl.actuator import Sample
 from handctl.drivers.hydraulic import DriveNetwork
 from handctl.drivers.hydraulic_actuators import HydraulicActuators
 from handctl.drivers.loadcell import DEFAULT_MAP, LoadCell
-from handctl.errors import HandctlError
 from handctl.hands.base import Hand, substitute
 from handctl.hands.tum_model import CYLINDERS, DRIVES, FINGER_NAMES, TumModel
 from handctl.hands.tum_profile import (
@@ -94,20 +93,7 @@ class TumHand(Hand):
     def fingertips_mm(self, sample: Sample) -> tuple[np.ndarray, list[str]]:
         """Each fingertip (4 × 3, hand frame, mm) from its pistons by the finger's stroke
         kinematics, and per finger "" or why its tip is unknown (NaN row)."""
-        position = sample.position[self._rows(sample)]
-        tips = np.full((len(FINGER_NAMES), 3), np.nan)
-        problems = []
-        for k in range(len(FINGER_NAMES)):
-            if not np.all(np.isfinite(position[k])):
-                problems.append("piston position not measured")
-                continue
-            try:
-                a = self.model.angles(position[k])
-                tips[k] = self.model.tip(k, (a.flexion_rad, a.abduction_rad, a.middle_rad))
-            except (HandctlError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                problems.append(str(exc))
-                continue
-            problems.append("")
+        tips, problems = self.model.fingertips(sample.position[self._rows(sample)])
         return tips * 1e3, problems
 
 

@@ -34,6 +34,7 @@ from functools import cached_property
 import numpy as np
 import numpy.typing as npt
 
+from handctl.errors import HandctlError
 from handctl.grasp.friction_cone import closure_margin
 from handctl.grasp.stability import contact_wrenches, is_stable
 from handctl.hands.contacts import normalised
@@ -107,6 +108,26 @@ class TumModel:
         a = FingerAngles(float(q[0]), float(q[1]), float(q[2]),
                          self.finger.tip_coupling * float(q[2]))
         return np.asarray(base + rot @ self.kin.fingertip_m(a))
+
+    def fingertips(self, x_f_m: npt.ArrayLike) -> tuple[FloatArray, list[str]]:
+        """Every fingertip (4 × 3, hand frame, m) from the drives' x_F (12, hand order, or
+        4 × 3, m) through each finger's stroke kinematics, and per finger "" or why its
+        tip is unknown (its row NaN): a stroke not measured, or outside the linkage."""
+        x = np.asarray(x_f_m, dtype=float).reshape(len(FINGER_NAMES), len(CYLINDERS))
+        tips = np.full((len(FINGER_NAMES), 3), np.nan)
+        problems = []
+        for k in range(len(FINGER_NAMES)):
+            if not np.all(np.isfinite(x[k])):
+                problems.append("piston position not measured")
+                continue
+            try:
+                a = self.angles(x[k])
+                tips[k] = self.tip(k, (a.flexion_rad, a.abduction_rad, a.middle_rad))
+            except (HandctlError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                problems.append(str(exc))
+                continue
+            problems.append("")
+        return tips, problems
 
     def tip_jacobian(self, k: int, q: npt.ArrayLike) -> FloatArray:
         """∂tip/∂(φ1, ψ, φ2) (3 × 3, m/rad), central differences."""

@@ -214,16 +214,13 @@ class RotatingPhase:
         after ``max_cycles``."""
         commanded = t.segments[self.cycle_index]
         held, prog = self.held, self.progress_
-        assert held is not None
+        assert held is not None and prog is not None  # a task always has its progress
         turn = estimated_turn(self.model, held.grasp, self.cycle_orientation,
                               self.cycle_theta0, here)
-        if prog is not None:
-            prog.add("cycle", commanded, turn)
-            self.rotated_rad = prog.rotated_rad
-        else:
-            self.rotated_rad += commanded
+        prog.add("cycle", commanded, turn)
+        self.rotated_rad = prog.rotated_rad
         self.cycle_index += 1
-        if prog is None or not prog.regrasps:
+        if not prog.regrasps:
             self.rotation_more = self.cycle_index < t.cycles
             return
         done = prog.done(self.params.finish_tolerance_rad)
@@ -250,7 +247,8 @@ class RotatingPhase:
         ok = t is None or (self.segment_complete and not self.rotation_more)
         if ok and t is not None:
             prog = self.progress_
-            if prog is None or not prog.regrasps or prog.done(self.params.finish_tolerance_rad):
+            assert prog is not None  # a task always has its progress
+            if not prog.regrasps or prog.done(self.params.finish_tolerance_rad):
                 self.outcome = self.rotation_report()
             if self.segment_end.short_rad > 0.0:
                 self.outcome += (f"; the fingers ended {self.segment_end.short_rad:.3f} rad "
@@ -261,7 +259,8 @@ class RotatingPhase:
     def rotation_report(self) -> str:
         """The outcome of a rotation that reached its angle (the hand's estimate)."""
         prog = self.progress_
-        if prog is None or (prog.cycles <= 1 and not prog.part("regrasp")):
+        assert prog is not None  # only for a task, which always has its progress
+        if prog.cycles <= 1 and not prog.part("regrasp"):
             return (f"rotated {math.degrees(self.rotated_rad):.1f}° in "
                     f"{self.cycle_index} cycle(s), open loop (from the motor angles, not "
                     "measured)")
@@ -278,6 +277,7 @@ class RotatingPhase:
         t, held, prog = self.task, self.held, self.progress_
         if t is None or held is None or self.cycle_index == 0:
             return
+        assert prog is not None  # a task always has its progress
         if self.next_cycle is None:
             if not (held.check.done and held.check.passed) or \
                     self.in_phase_s() < self.params.regrasp_settle_s:
@@ -286,20 +286,17 @@ class RotatingPhase:
                                   self.model.theta(held.contact_rad),
                                   self.model.theta(self._positions()))
             self._hold_here(held)
-            if prog is None:
-                remaining = float(sum(t.segments[self.cycle_index:]))
-            else:
-                prog.add("regrasp", 0.0, turn)
-                self.rotated_rad = prog.rotated_rad
-                if prog.done(self.params.finish_tolerance_rad):
-                    self._end_rotation(self.rotation_report())
-                    return
-                if prog.stalled():
-                    self._end_rotation(
-                        f"rotation stopped after {self.cycle_index} cycle(s): the regrasps "
-                        f"turn the object back as far as a cycle turns it ({prog.summary()})")
-                    return
-                remaining = prog.remaining_rad
+            prog.add("regrasp", 0.0, turn)
+            self.rotated_rad = prog.rotated_rad
+            if prog.done(self.params.finish_tolerance_rad):
+                self._end_rotation(self.rotation_report())
+                return
+            if prog.stalled():
+                self._end_rotation(
+                    f"rotation stopped after {self.cycle_index} cycle(s): the regrasps "
+                    f"turn the object back as far as a cycle turns it ({prog.summary()})")
+                return
+            remaining = prog.remaining_rad
             self.next_cycle = StagedCheck([("plan_cycle", lambda: self._plan_next(remaining))])
         self.next_cycle.advance(self.worker)
         if not self.next_cycle.done:

@@ -14,7 +14,6 @@ import numpy as np
 
 from handctl.actuator import Setpoint
 from handctl.hands.tum_model import DRIVES, FINGER_NAMES, TumModel
-from handctl.kinematics.tum_finger import KinematicsError
 from handctl.supervisor.phases import HandSpec, guard
 from handctl.supervisor.requests import RequestError
 from handctl.supervisor.signals import Debounce
@@ -100,18 +99,10 @@ class ManipulatingPhase:
                 self.move_base = now - self.move.positions[0]
 
     def _tips_now(self) -> np.ndarray | None:
-        """The four fingertips (m) from the pistons' estimates, None if one is missing."""
-        x = self._x()
-        if not np.all(np.isfinite(x)):
-            return None
-        tips = []
-        try:
-            for k in range(N_FINGERS):
-                a = self.model.angles(x[3 * k:3 * k + 3])
-                tips.append(self.model.tip(k, (a.flexion_rad, a.abduction_rad, a.middle_rad)))
-        except (KinematicsError, ValueError, ArithmeticError, np.linalg.LinAlgError):
-            return None   # a stroke outside the linkage's range: unknown, never a latch
-        return np.array(tips)
+        """The four fingertips (m) from the pistons' estimates, None if one is unknown (a
+        stroke not measured or outside the linkage's range: unknown, never a latch)."""
+        tips, problems = self.model.fingertips(self._x())
+        return None if any(problems) else tips
 
     def _achieved(self) -> np.ndarray | None:
         """The grasp's translation since the move started as the tips measure it, m."""
